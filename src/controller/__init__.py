@@ -1,0 +1,50 @@
+"""Shift controller of the clutchless-AMT electric vehicle (pure Python, no FMI imports).
+
+from controller import ShiftController, ControllerParameters, ControllerInputs
+ctl = ShiftController(ControllerParameters.from_mapping({"t_D": 0.2}))
+out = ctl.step(t, h, ControllerInputs(...))   # applied by the plant over [t, t + h]
+"""
+
+from .errors import (
+    ControllerError,
+    ControllerInputError,
+    ControllerParameterError,
+    SampleRateWarning,
+)
+from .parameters import ControllerParameters, parameter_table
+from .ports import (
+    INPUT_PORTS,
+    OUTPUT_PORTS,
+    PORTS,
+    ControllerInputs,
+    ControllerOutputs,
+    Port,
+    inputs_from_plant,
+)
+from .profiles import PSI_MAX_SLOPE, psi, psi_and_slope, psi_slope
+from .shift_controller import ShiftController
+from .stages import STAGE_NAMES, ControllerEvent, Stage
+
+__all__ = [
+    "INPUT_PORTS",
+    "OUTPUT_PORTS",
+    "PORTS",
+    "PSI_MAX_SLOPE",
+    "STAGE_NAMES",
+    "ControllerError",
+    "ControllerEvent",
+    "ControllerInputError",
+    "ControllerInputs",
+    "ControllerOutputs",
+    "ControllerParameterError",
+    "ControllerParameters",
+    "Port",
+    "SampleRateWarning",
+    "ShiftController",
+    "Stage",
+    "inputs_from_plant",
+    "parameter_table",
+    "psi",
+    "psi_and_slope",
+    "psi_slope",
+]

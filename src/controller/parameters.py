@@ -1,0 +1,436 @@
+"""Parameters of the shift controller, in SI units.
+
+Two groups:
+
+* the **motor/driveline model the controller assumes** (V_dc … final_drive): the loop gains
+  and the feed-forward terms are computed from them. The defaults are the nominal plant of
+  PHYSICS.md section 4; :meth:`ControllerParameters.from_plant` copies them from a plant
+  parameter object (duck-typed, so that the controller package never imports the plant and
+  its FMU packs without it). A mismatch between this model and the real plant is allowed:
+  it is what a robustness study varies.
+* the **control parameters**: loop bandwidths, stage durations, actuator command, exit
+  tolerances, timeouts and the optional automatic shift schedule.
+
+Every field carries its unit, a description, its source, the rationale of its default and
+its allowed range in the dataclass metadata; :func:`parameter_table` renders them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from .errors import ControllerParameterError
+
+_PHYSICS4 = "[E] PHYSICS.md §4"
+_PHYSICS3 = "PHYSICS.md §3"
+
+#: Name accepted by :meth:`ControllerParameters.from_mapping` that sets t_release, t_speed and
+#: t_reinstate at once (the paper's single stage duration t_D).
+T_D_ALIAS = "t_D"
+
+
+def _param(
+    default: float,
+    unit: str,
+    description: str,
+    rationale: str,
+    source: str = _PHYSICS4,
+    *,
+    minimum: float = 0.0,
+    maximum: float = math.inf,
+    min_inclusive: bool = False,
+) -> Any:
+    """A scalar field with unit, description, source, rationale and range (min exclusive)."""
+    return field(
+        default=default,
+        metadata={
+            "unit": unit,
+            "description": description,
+            "source": source,
+            "rationale": rationale,
+            "minimum": minimum,
+            "maximum": maximum,
+            "min_inclusive": min_inclusive,
+        },
+    )
+
+
+def _tuple_param(default: tuple[float, ...], unit: str, description: str, rationale: str) -> Any:
+    return field(
+        default=default,
+        metadata={
+            "unit": unit,
+            "description": description,
+            "source": _PHYSICS4 if unit == "1" else "[E] this module",
+            "rationale": rationale,
+            "minimum": 0.0,
+            "maximum": math.inf,
+            "min_inclusive": False,
+        },
+    )
+
+
+@dataclass(frozen=True)
+class ControllerParameters:
+    """All shift-controller parameters. Construct with defaults, keywords, :meth:`from_mapping`
+    or :meth:`from_plant`; every value is validated on construction.
+    """
+
+    # --- motor / driveline model the controller assumes (PHYSICS.md §4) ---
+    V_dc: float = _param(
+        360.0, "V", "DC supply voltage; the voltage command obeys |V| <= V_dc",
+        "nominal plant supply",
+    )  # fmt: skip
+    I_max: float = _param(
+        600.0, "A", "motor current limit; the current reference obeys |I_ref| <= I_max",
+        "nominal plant limit (T_max = KT·I_max = 300 N·m)",
+    )  # fmt: skip
+    R: float = _param(
+        0.025, "Ohm", "armature resistance (integral gain R·ω_c cancels the RL pole)",
+        "nominal plant",
+    )  # fmt: skip
+    L: float = _param(
+        0.25e-3, "H", "armature inductance (proportional gain L·ω_c)", "nominal plant"
+    )
+    Ke: float = _param(
+        0.5, "V.s/rad", "back-EMF constant used for the voltage feed-forward Ke·ω1",
+        "nominal plant",
+    )  # fmt: skip
+    KT: float = _param(
+        0.5, "N.m/A", "torque constant: current reference I_ref = T_ref/KT", "nominal plant"
+    )
+    c_m: float = _param(
+        0.002, "N.m.s/rad", "motor bearing/windage loss compensated by the speed loop (c_m·ω1)",
+        "nominal plant", min_inclusive=True,
+    )  # fmt: skip
+    J_m: float = _param(
+        0.06, "kg.m2", "inertia the speed loop accelerates in neutral, J1 + J2",
+        "nominal plant: rotor 0.05 + synchronizer side 0.01 (rigid below the 170 Hz K1 mode)",
+    )  # fmt: skip
+    gear_ratios: tuple[float, ...] = _tuple_param(
+        (3.0, 2.0, 1.4, 1.0), "1", "gearbox ratios i1(g), gear 1 first; strictly decreasing",
+        "nominal 4-speed plant",
+    )  # fmt: skip
+    final_drive: float = _param(
+        4.2, "1", "final drive ratio i2 (synchronous speed ω1 = i1(g)·i2·ω_f)", "nominal plant"
+    )
+
+    # --- loops (PHYSICS.md §3) ---
+    omega_c: float = _param(
+        2000.0, "rad/s", "current (torque) loop bandwidth: I/I_ref = ω_c/(s + ω_c)",
+        ">= 20/t_D,min = 1000 rad/s so that the 20 ms profiles are tracked; ω_c·h = 0.2 at "
+        "the 0.1 ms communication step (limit max_omega_c_h)",
+        _PHYSICS3,
+    )  # fmt: skip
+    omega_s: float = _param(
+        150.0, "rad/s", "speed loop natural frequency (stage 3)",
+        "13x below ω_c (the current loop looks ideal to it) and 7x below the 170 Hz K1 shaft "
+        "mode, fast enough to reject a 1 N·m disturbance with < 0.1 rad/s error",
+        _PHYSICS3,
+    )  # fmt: skip
+    zeta: float = _param(
+        0.8, "1", "speed loop damping ratio", "little overshoot with a short settling time",
+        _PHYSICS3, maximum=10.0,
+    )  # fmt: skip
+    max_omega_c_h: float = _param(
+        0.3, "1", "largest ω_c·h stepped without a SampleRateWarning",
+        "the discrete current PI with one sample of delay goes unstable near ω_c·h = 1; 0.3 "
+        "keeps its damping (PHYSICS.md §3: 0.2–0.3)",
+        _PHYSICS3, maximum=2.0,
+    )  # fmt: skip
+
+    # --- stage durations (paper's t_D) ---
+    t_release: float = _param(
+        0.2, "s", "stage 1 torque-release duration", "paper's t_D = 200 ms (shift < 1 s)",
+        "[P] paper §3, Fig. 5",
+    )  # fmt: skip
+    t_speed: float = _param(
+        0.2, "s", "stage 3 speed-sync profile duration", "paper's t_D = 200 ms",
+        "[P] paper §3, Fig. 5",
+    )  # fmt: skip
+    t_reinstate: float = _param(
+        0.2, "s", "stage 5 torque-reinstatement duration", "paper's t_D = 200 ms",
+        "[P] paper §3, Fig. 5",
+    )  # fmt: skip
+
+    # --- synchronizer actuator and measurements ---
+    sleeve_force_command: float = _param(
+        500.0, "N", "axial actuator force commanded while the sleeve is to move or hold",
+        "PHYSICS.md §4: P = 500 N gives a cone torque of 17.7 N·m",
+    )  # fmt: skip
+    wheel_filter_time_constant: float = _param(
+        0.010, "s", "first-order filter on the wheel speed giving ω_f (0 = no filter)",
+        "PHYSICS.md §3: attenuates the 25 Hz hub modes while lagging the slow vehicle speed "
+        "by only 10 ms",
+        _PHYSICS3, min_inclusive=True,
+    )  # fmt: skip
+
+    # --- stage exit conditions ---
+    release_torque_tolerance: float = _param(
+        5.0, "N.m", "stage 1 ends when s >= 1 and the measured |KT·I| is below this",
+        "the dog-clutch torque below which the sleeve can be pulled (PHYSICS.md §2)",
+    )  # fmt: skip
+    sleeve_neutral_position: float = _param(
+        0.1e-3, "m", "stage 2 ends when no gear is engaged and the sleeve is at or below this",
+        "the plant's neutral detent (0.1 mm), 30x below the 3 mm cone contact",
+        min_inclusive=True,
+    )  # fmt: skip
+    sync_slip_tolerance: float = _param(
+        2.0, "rad/s", "stage 3 ends when s >= 1 and |ω1 − i_T·ω_f| is below this",
+        "the 17.7 N·m cone removes 2 rad/s of motor-side slip in 7 ms (J_m = 0.06 kg·m²) "
+        "with 0.12 J of friction work; the speed loop reaches it well inside the profile",
+    )  # fmt: skip
+    sleeve_engaged_position: float = _param(
+        8.5e-3, "m", "stage 4 ends when the target gear is engaged and the sleeve is here",
+        "94 % of the nominal 9 mm travel: the dog teeth (from 6 mm) are fully meshed",
+    )  # fmt: skip
+
+    # --- timeouts (each leads to the fault stage) ---
+    release_timeout_margin: float = _param(
+        0.1, "s", "stage 1 times out at t_release + this",
+        "the current loop settles in ~2 ms; 100 ms only trips on a real current-loop fault",
+    )  # fmt: skip
+    disengage_timeout: float = _param(
+        0.2, "s", "stage 2 times out after this",
+        "nominal ≈ 45 ms (30 ms to 95 %, ~42 ms to 0.1 mm); 4x margin for a slow dog release",
+    )  # fmt: skip
+    speed_sync_timeout_margin: float = _param(
+        0.2, "s", "stage 3 times out at t_speed + this",
+        "the speed loop settles in ~4/(ζω_s) = 33 ms after the profile ends",
+    )  # fmt: skip
+    engage_timeout: float = _param(
+        0.3, "s", "stage 4 times out after this",
+        "nominal ≈ 60 ms (30 ms free fly + cone + 20 ms hub); the cone alone needs "
+        "J_m·Δω/T_c = 0.17 s for a 50 rad/s slip",
+    )  # fmt: skip
+    reinstate_timeout_margin: float = _param(
+        0.1, "s", "stage 5 times out at t_reinstate + this (watchdog)",
+        "stage 5 ends by time, so this only trips if the exit logic is broken",
+    )  # fmt: skip
+
+    # --- shift requests ---
+    max_motor_speed: float = _param(
+        680.0, "rad/s", "a shift whose synchronous motor speed i_T·ω_f exceeds this is rejected",
+        "0.94·V_dc/Ke: above ~720 rad/s the back-EMF alone exceeds the supply",
+    )  # fmt: skip
+    auto_shift: bool = field(
+        default=False,
+        metadata={
+            "unit": "",
+            "description": "enable the speed-based automatic shift schedule",
+            "source": "issue 3",
+            "rationale": "off: scenarios request gears explicitly through gear_request",
+        },
+    )
+    upshift_wheel_speeds: tuple[float, ...] = _tuple_param(
+        (40.0, 60.0, 85.0), "rad/s",
+        "automatic schedule: upshift g -> g+1 when ω_f exceeds entry g-1 (n_gears-1 entries)",
+        "≈ 500 rad/s motor speed before and ≈ 340 rad/s after each nominal upshift "
+        "(12, 18, 25.5 m/s at r_t = 0.3 m)",
+    )  # fmt: skip
+    downshift_wheel_speeds: tuple[float, ...] = _tuple_param(
+        (30.0, 45.0, 65.0), "rad/s",
+        "automatic schedule: downshift g+1 -> g when ω_f falls below entry g-1",
+        "hysteresis of 25 % of the upshift speed, so a shift cannot be undone by the "
+        "vehicle-speed dip of the shift itself",
+    )  # fmt: skip
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name == "auto_shift":
+                if not isinstance(value, bool):
+                    raise ControllerParameterError(
+                        f"controller parameter 'auto_shift' must be true or false, got {value!r}"
+                    )
+            elif isinstance(f.default, tuple):
+                object.__setattr__(self, f.name, _check_tuple(f, value))
+            else:
+                object.__setattr__(self, f.name, _check_scalar(f, value))
+        self._check_relations()
+
+    def _check_relations(self) -> None:
+        ratios = self.gear_ratios
+        if any(b >= a for a, b in itertools.pairwise(ratios)):
+            raise ControllerParameterError(
+                f"controller parameter 'gear_ratios' = {ratios!r} must be strictly decreasing "
+                "(gear 1 lowest)"
+            )
+        if not self.omega_s < self.omega_c:
+            raise ControllerParameterError(
+                f"controller parameter 'omega_s' = {self.omega_s!r} rad/s must be below "
+                f"'omega_c' = {self.omega_c!r} rad/s: the speed loop is cascaded on the current "
+                "loop (a separation of >= 10x is recommended)"
+            )
+        if self.sleeve_neutral_position >= self.sleeve_engaged_position:
+            raise ControllerParameterError(
+                f"controller parameter 'sleeve_neutral_position' = "
+                f"{self.sleeve_neutral_position!r} m must be below 'sleeve_engaged_position' = "
+                f"{self.sleeve_engaged_position!r} m"
+            )
+        if self.auto_shift:
+            self._check_schedule()
+
+    def _check_schedule(self) -> None:
+        n = len(self.gear_ratios) - 1
+        up, down = self.upshift_wheel_speeds, self.downshift_wheel_speeds
+        for name, speeds in (("upshift_wheel_speeds", up), ("downshift_wheel_speeds", down)):
+            if len(speeds) != n:
+                raise ControllerParameterError(
+                    f"controller parameter {name!r} = {speeds!r} must have n_gears - 1 = {n} "
+                    "entries when auto_shift is on"
+                )
+            if any(b <= a for a, b in itertools.pairwise(speeds)):
+                raise ControllerParameterError(
+                    f"controller parameter {name!r} = {speeds!r} must be strictly increasing"
+                )
+        for k, (u, d) in enumerate(zip(up, down, strict=True)):
+            if not d < u:
+                raise ControllerParameterError(
+                    f"automatic schedule needs hysteresis: 'downshift_wheel_speeds'[{k}] = {d!r} "
+                    f"must be below 'upshift_wheel_speeds'[{k}] = {u!r} rad/s "
+                    f"(gears {k + 1} <-> {k + 2})"
+                )
+
+    # ----------------------------------------------------------------- construction
+    @classmethod
+    def from_mapping(cls, overrides: Mapping[str, Any] | None = None) -> ControllerParameters:
+        """Defaults with `overrides` applied; every name, type, value and range is checked.
+
+        The extra name ``t_D`` [s] sets t_release, t_speed and t_reinstate together (the
+        paper's single stage duration); combining it with any of those three is an error.
+        Raises :class:`ControllerParameterError` naming the field, the value and the range.
+        """
+        overrides = dict(overrides or {})
+        known = {f.name for f in dataclasses.fields(cls)}
+        for name in overrides:
+            if not isinstance(name, str) or (name not in known and name != T_D_ALIAS):
+                close = difflib.get_close_matches(str(name), sorted(known | {T_D_ALIAS}), n=3)
+                hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
+                raise ControllerParameterError(f"unknown controller parameter {name!r}{hint}")
+        if T_D_ALIAS in overrides:
+            t_D = overrides.pop(T_D_ALIAS)
+            clash = sorted({"t_release", "t_speed", "t_reinstate"} & overrides.keys())
+            if clash:
+                raise ControllerParameterError(
+                    f"controller parameter 't_D' sets t_release, t_speed and t_reinstate; "
+                    f"do not combine it with {', '.join(map(repr, clash))}"
+                )
+            overrides.update(t_release=t_D, t_speed=t_D, t_reinstate=t_D)
+        return cls(**overrides)
+
+    @classmethod
+    def from_plant(cls, plant_params: Any, **overrides: Any) -> ControllerParameters:
+        """Controller parameters whose motor/driveline model is copied from `plant_params`.
+
+        `plant_params` is any object with attributes V_dc, I_max, R, L, Ke, KT, c_m, J1, J2,
+        gear_ratios and final_drive (e.g. ``plant.PlantParameters``); J_m = J1 + J2. Keyword
+        `overrides` (including ``t_D``) are applied on top, as in :meth:`from_mapping`.
+        """
+        copied: dict[str, Any] = {}
+        for name in ("V_dc", "I_max", "R", "L", "Ke", "KT", "c_m", "gear_ratios", "final_drive"):
+            copied[name] = _plant_attr(plant_params, name)
+        copied["J_m"] = _plant_attr(plant_params, "J1") + _plant_attr(plant_params, "J2")
+        copied["gear_ratios"] = tuple(copied["gear_ratios"])
+        return cls.from_mapping({**copied, **overrides})
+
+    def replace(self, **changes: Any) -> ControllerParameters:
+        """A copy with `changes` applied and validated (``t_D`` allowed, as in from_mapping)."""
+        current = self.as_dict()
+        if T_D_ALIAS in changes:
+            for name in ("t_release", "t_speed", "t_reinstate"):
+                current.pop(name)
+        return ControllerParameters.from_mapping({**current, **changes})
+
+    def as_dict(self) -> dict[str, Any]:
+        """Field name → value."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    # ----------------------------------------------------------------- derived values
+    @property
+    def n_gears(self) -> int:
+        """Number of forward gears."""
+        return len(self.gear_ratios)
+
+    def total_ratio(self, gear: int) -> float:
+        """i = i1(g)·i2 [-] of gear `gear` in 1..n_gears (synchronous speed ω1 = i·ω_f)."""
+        if isinstance(gear, bool) or not isinstance(gear, int) or not 1 <= gear <= self.n_gears:
+            raise ControllerParameterError(
+                f"gear must be an integer in 1..{self.n_gears}, got {gear!r}"
+            )
+        return self.gear_ratios[gear - 1] * self.final_drive
+
+    @property
+    def max_torque(self) -> float:
+        """Torque-reference limit KT·I_max [N·m]."""
+        return self.KT * self.I_max
+
+    @property
+    def current_gains(self) -> tuple[float, float]:
+        """(Kp [V/A], Ki [V/(A·s)]) = (L·ω_c, R·ω_c): the PI zero cancels the RL pole R/L."""
+        return self.L * self.omega_c, self.R * self.omega_c
+
+    @property
+    def speed_gains(self) -> tuple[float, float]:
+        """(Kp [N·m·s/rad], Ki [N·m/rad]) = (2ζω_s·J_m, ω_s²·J_m)."""
+        return 2.0 * self.zeta * self.omega_s * self.J_m, self.omega_s**2 * self.J_m
+
+
+def _plant_attr(plant_params: Any, name: str) -> Any:
+    try:
+        return getattr(plant_params, name)
+    except AttributeError:
+        raise ControllerParameterError(
+            f"from_plant: the plant parameter object {type(plant_params).__name__} has no "
+            f"attribute {name!r} (needs V_dc, I_max, R, L, Ke, KT, c_m, J1, J2, gear_ratios, "
+            "final_drive)"
+        ) from None
+
+
+def _range_text(meta: Mapping[str, Any]) -> str:
+    lo, hi, lo_incl = meta["minimum"], meta["maximum"], meta["min_inclusive"]
+    return f"{'[' if lo_incl else '('}{lo:g}, {hi:g}{']' if math.isfinite(hi) else ')'}"
+
+
+def _check_number(name: str, value: Any, meta: Mapping[str, Any]) -> float:
+    unit = meta["unit"] or "1"
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ControllerParameterError(
+            f"controller parameter {name} must be a real number in {unit}, "
+            f"got {value!r} of type {type(value).__name__}"
+        )
+    value = float(value)
+    lo, hi, lo_incl = meta["minimum"], meta["maximum"], meta["min_inclusive"]
+    if not math.isfinite(value) or value < lo or (value == lo and not lo_incl) or value > hi:
+        raise ControllerParameterError(
+            f"controller parameter {name} = {value!r} {unit} is out of range: allowed "
+            f"{_range_text(meta)}"
+        )
+    return value
+
+
+def _check_scalar(f: dataclasses.Field, value: Any) -> float:
+    return _check_number(repr(f.name), value, f.metadata)
+
+
+def _check_tuple(f: dataclasses.Field, value: Any) -> tuple[float, ...]:
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence) or len(value) == 0:
+        raise ControllerParameterError(
+            f"controller parameter {f.name!r} must be a non-empty sequence of positive numbers "
+            f"in {f.metadata['unit'] or '1'}, got {value!r}"
+        )
+    return tuple(_check_number(f"{f.name!r}[{k}]", v, f.metadata) for k, v in enumerate(value))
+
+
+def parameter_table() -> list[dict[str, Any]]:
+    """One row per parameter: name, default, unit, description, source, rationale, range."""
+    return [
+        {"name": f.name, "default": f.default, **dict(f.metadata)}
+        for f in dataclasses.fields(ControllerParameters)
+    ]

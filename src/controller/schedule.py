@@ -1,0 +1,26 @@
+"""Automatic speed-based shift schedule with hysteresis (optional, off by default).
+
+In gear g (1-based) with filtered wheel speed ω_f [rad/s]:
+
+    upshift to g+1     when ω_f > up[g−1]      (g < n_gears)
+    downshift to g−1   when ω_f < down[g−2]    (g > 1)
+
+with down[k] < up[k] for every k (checked by ControllerParameters), so that the speed band
+between a downshift and the following upshift (and vice versa) is never empty and the
+vehicle-speed dip of a shift cannot trigger the opposite shift.
+"""
+
+from __future__ import annotations
+
+
+def scheduled_gear(
+    engaged_gear: int, wheel_speed: float, up: tuple[float, ...], down: tuple[float, ...]
+) -> int:
+    """The gear the schedule asks for, or 0 if it asks for no shift (also in neutral)."""
+    if engaged_gear <= 0:
+        return 0
+    if engaged_gear <= len(up) and wheel_speed > up[engaged_gear - 1]:
+        return engaged_gear + 1
+    if engaged_gear >= 2 and wheel_speed < down[engaged_gear - 2]:
+        return engaged_gear - 1
+    return 0
