@@ -58,7 +58,9 @@ class ReferencePlant:
         self.p = p
         self.rtol, self.atol = rtol, atol
         self._sm = SleeveModel(p)
-        self._y = np.concatenate([initial.state, [initial.sleeve.position, initial.sleeve.velocity]])
+        self._y = np.concatenate(
+            [initial.state, [initial.sleeve.position, initial.sleeve.velocity]]
+        )
         s = initial.sleeve
         self._side, self._locked, self._meshed = s.side, s.cone_locked, s.meshed
         self.t = 0.0
@@ -217,7 +219,9 @@ class ReferencePlant:
             t_end = t1
             kind = None
             if sol.status == 1:
-                hits = [(te[0], f.kind) for te, f in zip(sol.t_events, events, strict=True) if len(te)]
+                hits = [
+                    (te[0], f.kind) for te, f in zip(sol.t_events, events, strict=True) if len(te)
+                ]
                 t_end, kind = min(hits)
             for s in t_eval:
                 if s <= t_end:
@@ -239,7 +243,9 @@ class ReferencePlant:
         closed = self._locked or self._meshed
         v = 0.5 * p.r_t * (y[W5] + y[W7])
         T_V = road_load.road_torque(p, v, u.road_grade)
-        dy = driveline.derivatives(p, y[:N_STATES], u.motor_voltage, cone, T_V, closed, self._ratio())
+        dy = driveline.derivatives(
+            p, y[:N_STATES], u.motor_voltage, cone, T_V, closed, self._ratio()
+        )
         a = 0.5 * p.r_t * (dy[W5] + dy[W7])
         dT_V = road_load.resistance_torque_slope(p, v, u.road_grade) * a
         # second derivatives of ω5, ω7 from differentiating their equations of motion

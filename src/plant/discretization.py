@@ -18,7 +18,6 @@ demand (a few per shift).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np

@@ -31,7 +31,6 @@ import numpy as np
 from . import motor
 from .parameters import PlantParameters
 from .state import (
-    I,
     N_INPUTS,
     N_STATES,
     PHI1,
@@ -51,6 +50,7 @@ from .state import (
     W5,
     W6,
     W7,
+    I,
 )
 
 

@@ -22,7 +22,6 @@ import numpy as np
 
 from .parameters import PlantParameters
 from .state import (
-    I,
     N_INPUTS,
     N_STATES,
     PHI1,
@@ -41,6 +40,7 @@ from .state import (
     W5,
     W6,
     W7,
+    I,
 )
 
 N_AUGMENTED = N_STATES + N_INPUTS + 1  # z = [x, u, dT_resist/dt]

@@ -18,7 +18,7 @@ from . import driveline, road_load
 from .errors import ParameterError
 from .parameters import PlantParameters
 from .plant import PlantInitialState
-from .state import I, N_STATES, PHI1, PHI2, PHI3, PHI4, PHI5, W1, W2, W3, W4, W5, W6, W7
+from .state import N_STATES, PHI1, PHI2, PHI3, PHI4, PHI5, W1, W2, W3, W4, W5, W6, W7, I
 from .synchronizer import SleeveState
 
 _TWISTS = (PHI1, PHI2, PHI3, PHI4, PHI5)

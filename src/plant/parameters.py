@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -32,7 +33,7 @@ def _param(
     maximum: float = math.inf,
     min_inclusive: bool = False,
 ) -> Any:
-    """A scalar parameter field with its unit, source and allowed range (min exclusive by default)."""
+    """A scalar parameter field with its unit, source and allowed range (min exclusive)."""
     return field(
         default=default,
         metadata={
@@ -62,9 +63,7 @@ class PlantParameters:
     I_max: float = _param(600.0, "A", "motor current limit; |I| <= I_max")
     R: float = _param(0.025, "Ohm", "armature (line) resistance")
     L: float = _param(0.25e-3, "H", "armature (line) inductance; L/R = 10 ms")
-    c_m: float = _param(
-        0.002, "N.m.s/rad", "motor bearing and windage loss", min_inclusive=True
-    )
+    c_m: float = _param(0.002, "N.m.s/rad", "motor bearing and windage loss", min_inclusive=True)
     J1: float = _param(0.05, "kg.m2", "motor rotor inertia")
 
     # --- driveline (eqs 5–13) ---
@@ -281,7 +280,7 @@ def _check_ratios(value: Any) -> tuple[float, ...]:
                 f"parameter 'gear_ratios'[{k}] (gear {k + 1}) = {r!r} must be a finite number > 0"
             )
         ratios.append(float(r))
-    if any(b >= a for a, b in zip(ratios, ratios[1:], strict=False)):
+    if any(b >= a for a, b in itertools.pairwise(ratios)):
         raise ParameterError(
             f"parameter 'gear_ratios' = {ratios!r} must be strictly decreasing (gear 1 lowest)"
         )

@@ -14,6 +14,7 @@ exactly as it was.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -21,19 +22,14 @@ import numpy as np
 
 from . import driveline, road_load
 from .discretization import Discretizer, Mode, row_of
-from .energy import FLOWS, Z_SLOPE, Z_U, EnergyAccount, stored_energy
+from .energy import Z_SLOPE, Z_U, EnergyAccount, stored_energy
 from .errors import PlantInputError, PlantStateError
 from .parameters import PlantParameters
 from .state import (
     N_STATES,
     PHI3,
     PHI5,
-    THETA_V,
-    U_TGRADE,
-    U_TRES,
     U_TSYN,
-    U_V,
-    W1,
     W2,
     W3,
     W4,
@@ -140,7 +136,9 @@ class Plant:
         self._ratios = (0.0, *(self.p.total_ratio(g) for g in gears))
         self._lambda_rows = {g: row_of(self.p, self._coupling(g)) for g in gears}
         self._modes = {
-            (closed, g): Mode(closed, g) for closed in (False, True) for g in range(len(self._ratios))
+            (closed, g): Mode(closed, g)
+            for closed in (False, True)
+            for g in range(len(self._ratios))
         }
         q = self.p
         self._k = (q.r_t, q.K1, q.K2, q.K3, q.K4, q.K5, q.C1, q.C2, q.C3, q.C4, q.C5, q.C_T,
@@ -193,7 +191,9 @@ class Plant:
 
     def snapshot(self) -> PlantInitialState:
         """The current state as a :class:`PlantInitialState` (to restart or compare)."""
-        return PlantInitialState(self._x.copy(), self._sleeve, self._inputs.motor_voltage, self._inputs.road_grade)
+        return PlantInitialState(
+            self._x.copy(), self._sleeve, self._inputs.motor_voltage, self._inputs.road_grade
+        )
 
     # ---------------------------------------------------------------- stepping
     def step(self, t: float, h: float, inputs: PlantInputs) -> PlantOutputs:
@@ -203,7 +203,7 @@ class Plant:
             PlantInputError: t, h or an input is invalid (the plant is unchanged).
             PlantStateError: the step produced a non-finite state or chattered (rolled back).
         """
-        V, gear, force, grade = self._validate(t, h, inputs)
+        V, gear, force, grade, t, h = self._validate(t, h, inputs)
         p = self.p
         x = self._x
         v0 = self._outputs.vehicle_speed
@@ -284,7 +284,7 @@ class Plant:
         self._x = x_new.copy()
         self._sleeve = sleeve
         self._t = t + h
-        self._inputs = inputs if inputs.__class__ is PlantInputs else PlantInputs(V, gear, force, grade)
+        self._inputs = PlantInputs(V, gear, force, grade)
         self._T_grade = T_grade
         self._energy.flows += flows
         self._energy.lock += lock_loss
@@ -295,7 +295,8 @@ class Plant:
         return self._outputs
 
     # ---------------------------------------------------------------- internals
-    def _validate(self, t: float, h: float, inputs: PlantInputs) -> tuple[float, int, float, float]:
+    def _validate(self, t: float, h: float, inputs: PlantInputs) -> tuple:
+        """(V, gear, force, grade, t, h) as plain floats and int, or a PlantInputError."""
         p = self.p
         try:
             V, gear, force, grade = inputs
@@ -319,15 +320,31 @@ class Plant:
             and 0.0 < h < math.inf
             and abs(t - self._t) <= TIME_TOLERANCE * max(1.0, abs(self._t))
         ):
-            return V, gear, force, grade
+            return V, gear, force, grade, t, h
         return self._validate_slow(t, h, V, gear, force, grade)
 
-    def _validate_slow(self, t, h, V, gear, force, grade) -> tuple[float, int, float, float]:
+    def _validate_slow(self, t, h, V, gear, force, grade) -> tuple:
         """Full checks with a message naming the input, its value and what was expected."""
         p = self.p
+        if isinstance(t, bool) or not isinstance(t, numbers.Real) or not math.isfinite(t):
+            raise PlantInputError(f"step time t = {t!r} s is not a finite number")
+        if isinstance(h, bool) or not isinstance(h, numbers.Real) or not math.isfinite(h) or h <= 0:
+            raise PlantInputError(f"step size h = {h!r} s must be a finite number > 0")
+        if abs(t - self._t) > TIME_TOLERANCE * max(1.0, abs(self._t)):
+            direction = "goes backwards" if t < self._t else "skips ahead"
+            raise PlantInputError(
+                f"step time t = {t!r} s {direction}: the plant is at t = {self._t!r} s "
+                "(each step must start where the last one ended)"
+            )
         for name, value in (("motor_voltage", V), ("sleeve_force", force), ("road_grade", grade)):
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise PlantInputError(f"input {name} = {value!r} at t = {t!r} s is not a finite number")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, numbers.Real)
+                or not math.isfinite(value)
+            ):
+                raise PlantInputError(
+                    f"input {name} = {value!r} at t = {t!r} s is not a finite number"
+                )
         if abs(V) > p.V_dc:
             raise PlantInputError(
                 f"input motor_voltage = {V!r} V at t = {t!r} s exceeds the supply: "
@@ -336,15 +353,21 @@ class Plant:
         if force < 0.0:
             raise PlantInputError(f"input sleeve_force = {force!r} N at t = {t!r} s must be >= 0")
         if not abs(grade) < 0.5 * math.pi:
-            raise PlantInputError(f"input road_grade = {grade!r} rad at t = {t!r} s must be in (-pi/2, pi/2)")
-        if isinstance(gear, float) and gear.is_integer():
+            raise PlantInputError(
+                f"input road_grade = {grade!r} rad at t = {t!r} s must be in (-pi/2, pi/2)"
+            )
+        if isinstance(gear, float | np.floating) and float(gear).is_integer():
             gear = int(gear)
-        if isinstance(gear, bool) or not isinstance(gear, int | np.integer) or not 0 <= gear <= p.n_gears:
+        if (
+            isinstance(gear, bool)
+            or not isinstance(gear, int | np.integer)
+            or not 0 <= gear <= p.n_gears
+        ):
             raise PlantInputError(
                 f"input gear_select = {gear!r} at t = {t!r} s is not a gear: "
                 f"expected an integer in 0..{p.n_gears} (0 = neutral)"
             )
-        return float(V), int(gear), float(force), float(grade)
+        return float(V), int(gear), float(force), float(grade), float(t), float(h)
 
     def _coupling(self, gear: int):
         ratio = self.p.total_ratio(gear)
@@ -373,7 +396,8 @@ class Plant:
         side = sleeve.side
         lam = 0.0
         needs_lambda = side and (
-            (sleeve.coupled and not sleeve.meshed) or (sleeve.meshed and gear != side)
+            (sleeve.coupled and not sleeve.meshed)
+            or (sleeve.meshed and gear != side)
             or not sleeve.coupled
         )
         if needs_lambda:
@@ -407,7 +431,7 @@ class Plant:
         """(τ, kind) of the first event in (0, τ_max], or None."""
         s = r.sleeve
         regime = r.regime
-        if regime is Regime.HUB and s.meshed or regime is Regime.FROZEN and not s.cone_locked:
+        if (regime is Regime.HUB and s.meshed) or (regime is Regime.FROZEN and not s.cone_locked):
             return None  # driving in gear, or the actuator off: nothing can happen
         best = self._sleeve_model.next_event(s, regime, tau_max)
         if not (
@@ -421,7 +445,14 @@ class Plant:
             g0 = float(row @ z0) + offset
             g1 = float(row @ z1) + offset
             if g0 > 0.0 and g1 <= 0.0:
-                tau = _locate(lambda tau, row=row, offset=offset: float(row @ (model.transition(tau) @ z0)) + offset, g0, g1, tau_max)
+                tau = _locate(
+                    lambda tau, row=row, offset=offset: (
+                        float(row @ (model.transition(tau) @ z0)) + offset
+                    ),
+                    g0,
+                    g1,
+                    tau_max,
+                )
                 if best is None or tau < best[0]:
                     best = (tau, kind)
         return best
@@ -472,7 +503,9 @@ class Plant:
         elif kind in ("dog_release", "dog_grab"):
             # released: the sleeve moves out from the next sub-step on (regime RETURN);
             # grabbed: the load is back on the teeth and stops it (regime HELD)
-            events.append(PlantEvent(t, kind, sleeve.side, float(self._lambda_rows[sleeve.side] @ z)))
+            events.append(
+                PlantEvent(t, kind, sleeve.side, float(self._lambda_rows[sleeve.side] @ z))
+            )
             if kind == "dog_grab":
                 sleeve = sleeve._replace(velocity=0.0)
         else:
@@ -484,7 +517,11 @@ class Plant:
         p = self.p
         Tty_L = p.K3 * x[PHI3] + p.C3 * (x[W5] - x[W4])
         Tty_R = p.K5 * x[PHI5] + p.C5 * (x[W7] - x[W6])
-        return 0.5 * p.r_t * ((-Tty_L - 0.5 * road_torque) / p.J5 + (-Tty_R - 0.5 * road_torque) / p.J7)
+        return (
+            0.5
+            * p.r_t
+            * ((-Tty_L - 0.5 * road_torque) / p.J5 + (-Tty_R - 0.5 * road_torque) / p.J7)
+        )
 
     def _stored(self, xs: list[float]) -> float:
         return float(sum(stored_energy(self.p, xs)))

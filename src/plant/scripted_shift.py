@@ -33,6 +33,7 @@ class ScriptedShifts:
         sync_offset: motor speed left above synchronous speed for the cone to remove [rad/s].
         sleeve_force: actuator force during disengage and engage [N].
         sample_period: the driver's sample period [s]; inputs are held in between.
+        road_grade: constant road grade [rad].
     """
 
     p: PlantParameters
@@ -47,6 +48,7 @@ class ScriptedShifts:
     sample_period: float = 1e-3
     current_bandwidth: float = 500.0
     speed_bandwidth: float = 30.0
+    road_grade: float = 0.0
     _phase: str = field(default="drive", init=False)
     _gear: int = field(default=0, init=False)
     _target: int = field(default=0, init=False)
@@ -119,7 +121,7 @@ class ScriptedShifts:
             + p.L * self.current_bandwidth * (i_ref - y.motor_current)
         )
         voltage = max(-p.V_dc, min(p.V_dc, voltage))
-        return PlantInputs(voltage, gear_select, force, 0.0)
+        return PlantInputs(voltage, gear_select, force, self.road_grade)
 
 
 def _cosine_down(s: float) -> float:

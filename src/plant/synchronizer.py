@@ -164,7 +164,9 @@ class SleeveModel:
             return self.ret
         return None
 
-    def next_event(self, s: SleeveState, regime: Regime, tau_max: float) -> tuple[float, str] | None:
+    def next_event(
+        self, s: SleeveState, regime: Regime, tau_max: float
+    ) -> tuple[float, str] | None:
         """(τ, kind) of the first sleeve event within τ_max, or None.
 
         kinds: "contact" (free fly reaches the cone), "mesh" (teeth start to carry),
