@@ -159,6 +159,7 @@ class Plant:
         self._cone_torque_now = 0.0
         self._resolved_key: tuple | None = None
         self._resolved: _Resolved | None = None
+        self._quiet: tuple | None = None  # (key, step matrices) of a step where nothing happens
         self.events: list[PlantEvent] = []
         self._outputs = self._make_outputs(x.tolist(), self._sleeve, self._inputs, 0.0)
 
@@ -222,6 +223,38 @@ class Plant:
             road_load.resistance_torque_slope(p, v0, grade) * a0,
         )
         sleeve = self._sleeve
+        quiet = self._quiet
+        if quiet is not None and quiet[0] == (sleeve, gear, force, h):
+            # in gear with the sleeve settled (or the actuator off): no event can occur
+            z, flows = quiet[1].advance_with_flows(z)
+            lock_loss, events = 0.0, None
+        else:
+            z, sleeve, flows, lock_loss, events = self._integrate(z, sleeve, gear, force, t, h)
+        x_new = z[:N_STATES]
+        if sleeve.coupled:
+            x_new[W2] = self._ratios[sleeve.side] * x_new[W3]  # keep the constraint exact
+        xs = x_new.tolist()
+        if not math.isfinite(math.fsum(xs)):
+            raise PlantStateError(f"non-finite state after the step at t = {t!r} s (h = {h!r} s)")
+        # commit
+        self._x = x_new.copy()
+        self._sleeve = sleeve
+        self._t = t + h
+        self._inputs = PlantInputs(V, gear, force, grade)
+        self._T_grade = T_grade
+        self._energy.flows += flows
+        self._energy.lock += lock_loss
+        self._cone_torque_now = float(z[Z_U + U_TSYN])
+        if events:
+            self.events.extend(events)
+            self._quiet = None
+        self._outputs = self._make_outputs(xs, sleeve, self._inputs, self._cone_torque_now)
+        return self._outputs
+
+    # ---------------------------------------------------------------- internals
+    def _integrate(self, z, sleeve: SleeveState, gear: int, force: float, t: float, h: float):
+        """The general step: sub-steps between located events. Returns the new
+        (z, sleeve, flows, lock loss, events)."""
         flows = None
         lock_loss = 0.0
         events: list[PlantEvent] = []
@@ -274,27 +307,15 @@ class Plant:
                 f"more than {MAX_EVENTS_PER_STEP} mode events in the step at t = {t!r} s "
                 f"(h = {h!r} s): the synchronizer chatters; events: {[e.kind for e in events]}"
             )
-        x_new = z[:N_STATES]
-        if sleeve.coupled:
-            x_new[W2] = self._ratios[sleeve.side] * x_new[W3]  # keep the constraint exact
-        xs = x_new.tolist()
-        if not math.isfinite(math.fsum(xs)):
-            raise PlantStateError(f"non-finite state after the step at t = {t!r} s (h = {h!r} s)")
-        # commit
-        self._x = x_new.copy()
-        self._sleeve = sleeve
-        self._t = t + h
-        self._inputs = PlantInputs(V, gear, force, grade)
-        self._T_grade = T_grade
-        self._energy.flows += flows
-        self._energy.lock += lock_loss
-        self._cone_torque_now = float(z[Z_U + U_TSYN])
-        if events:
-            self.events.extend(events)
-        self._outputs = self._make_outputs(xs, sleeve, self._inputs, self._cone_torque_now)
-        return self._outputs
+        if not events and lock_loss == 0.0:
+            settled = sleeve == r.sleeve and r.cone_torque == 0.0
+            if settled and (
+                (r.regime is Regime.HUB and sleeve.meshed)
+                or (r.regime is Regime.FROZEN and not sleeve.cone_locked)
+            ):
+                self._quiet = ((sleeve, gear, force, h), self._disc.step(r.mode, h))
+        return z, sleeve, flows, lock_loss, events
 
-    # ---------------------------------------------------------------- internals
     def _validate(self, t: float, h: float, inputs: PlantInputs) -> tuple:
         """(V, gear, force, grade, t, h) as plain floats and int, or a PlantInputError."""
         p = self.p
