@@ -196,6 +196,54 @@ class Plant:
             self._x.copy(), self._sleeve, self._inputs.motor_voltage, self._inputs.road_grade
         )
 
+    def get_state(self) -> dict:
+        """The complete internal state as a JSON-serializable dict (for FMU get/set state).
+
+        Caches (step matrices, the last resolved mode) are not state: they are rebuilt.
+        Non-finite floats cannot occur in an accepted state.
+        """
+        return {
+            "time": self._t,
+            "x": self._x.tolist(),
+            "sleeve": list(self._sleeve),
+            "inputs": list(self._inputs),
+            "flows": self._energy.flows.tolist(),
+            "lock": self._energy.lock,
+            "initial_stored": self._energy.initial_stored,
+            "cone_torque": self._cone_torque_now,
+            "n_events": len(self.events),
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Restore a state from :meth:`get_state` (events after it are dropped from the log)."""
+        try:
+            x = np.array(state["x"], dtype=float)
+            sleeve = SleeveState(
+                float(state["sleeve"][0]),
+                float(state["sleeve"][1]),
+                int(state["sleeve"][2]),
+                bool(state["sleeve"][3]),
+                bool(state["sleeve"][4]),
+            )
+            V, gear, force, grade = state["inputs"]
+            inputs = PlantInputs(float(V), int(gear), float(force), float(grade))
+            flows = np.array(state["flows"], dtype=float)
+            t, lock = float(state["time"]), float(state["lock"])
+            initial_stored = float(state["initial_stored"])
+            cone, n_events = float(state["cone_torque"]), int(state["n_events"])
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise PlantInputError(f"not a plant state: {exc!r}") from None
+        if x.shape != (N_STATES,) or flows.shape != self._energy.flows.shape:
+            raise PlantInputError("not a plant state: wrong state or energy vector length")
+        self._x, self._sleeve, self._inputs, self._t = x, sleeve, inputs, t
+        self._energy.flows, self._energy.lock = flows, lock
+        self._energy.initial_stored = initial_stored
+        self._cone_torque_now = cone
+        self._T_grade = road_load.grade_torque(self.p, inputs.road_grade)
+        self._resolved_key = self._resolved = self._quiet = None
+        del self.events[n_events:]
+        self._outputs = self._make_outputs(x.tolist(), sleeve, inputs, cone)
+
     # ---------------------------------------------------------------- stepping
     def step(self, t: float, h: float, inputs: PlantInputs) -> PlantOutputs:
         """Integrate from t to t + h with `inputs` held; return the outputs at t + h.

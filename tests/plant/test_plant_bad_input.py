@@ -83,3 +83,36 @@ def test_initial_state_must_be_finite():
     state[3] = math.nan
     with pytest.raises(PlantInputError, match="finite"):
         Plant(PlantParameters(), PlantInitialState(state, SleeveState()))
+
+
+def test_get_state_set_state_reproduces_bit_for_bit():
+    import json
+
+    from plant_runs import run_scripted
+
+    p = PlantParameters()
+    run = run_scripted(p, gears=(2,), seconds=0.15)  # mid-shift: sleeve returning, cone soon
+    plant, driver = run.plant, run.driver
+    saved = json.loads(json.dumps(plant.get_state()))
+    first = []
+    y = plant.outputs
+    for _ in range(6000):  # through contact, lock and mesh
+        y = plant.step(plant.time, H, driver.inputs(plant.time, y))
+        first.append(y)
+    kinds = [e.kind for e in plant.events]
+    assert "lock" in kinds
+    plant.set_state(saved)
+    driver2 = run_scripted(p, gears=(2,), seconds=0.15).driver
+    second = []
+    y = plant.outputs
+    for _ in range(6000):
+        y = plant.step(plant.time, H, driver2.inputs(plant.time, y))
+        second.append(y)
+    assert first == second
+    assert [e.kind for e in plant.events] == kinds
+
+
+def test_set_state_rejects_garbage():
+    plant = Plant(PlantParameters())
+    with pytest.raises(PlantInputError, match="not a plant state"):
+        plant.set_state({"x": [1.0]})
