@@ -61,13 +61,16 @@ def _param(
     )
 
 
-def _tuple_param(default: tuple[float, ...], unit: str, description: str, rationale: str) -> Any:
+def _tuple_param(
+    default: tuple[float, ...], unit: str, description: str, rationale: str, source: str
+) -> Any:
+    """A tuple field (every entry > 0) with the same metadata as :func:`_param`."""
     return field(
         default=default,
         metadata={
             "unit": unit,
             "description": description,
-            "source": _PHYSICS4 if unit == "1" else "[E] this module",
+            "source": source,
             "rationale": rationale,
             "minimum": 0.0,
             "maximum": math.inf,
@@ -115,7 +118,7 @@ class ControllerParameters:
     )  # fmt: skip
     gear_ratios: tuple[float, ...] = _tuple_param(
         (3.0, 2.0, 1.4, 1.0), "1", "gearbox ratios i1(g), gear 1 first; strictly decreasing",
-        "nominal 4-speed plant",
+        "nominal 4-speed plant", _PHYSICS4,
     )  # fmt: skip
     final_drive: float = _param(
         4.2, "1", "final drive ratio i2 (synchronous speed ω1 = i1(g)·i2·ω_f)", "nominal plant"
@@ -197,8 +200,11 @@ class ControllerParameters:
         "the current loop settles in ~2 ms; 100 ms only trips on a real current-loop fault",
     )  # fmt: skip
     disengage_timeout: float = _param(
-        0.2, "s", "stage 2 times out after this",
-        "nominal ≈ 45 ms (30 ms to 95 %, ~42 ms to 0.1 mm); 4x margin for a slow dog release",
+        0.5, "s", "stage 2 times out after this",
+        "the sleeve can only leave the dog teeth while |λ| < 5 N·m; after a fast (20 ms) "
+        "release the 5.8 Hz shuffle mode of gear 1 rings at ~±130 N·m and the sleeve escapes "
+        "only at zero crossings: 0.33 s with the nominal plant (0.19 s at t_D = 0.2 s); "
+        "0.2 s fails every shift with t_D <= 0.1 s",
     )  # fmt: skip
     speed_sync_timeout_margin: float = _param(
         0.2, "s", "stage 3 times out at t_speed + this",
@@ -206,8 +212,8 @@ class ControllerParameters:
     )  # fmt: skip
     engage_timeout: float = _param(
         0.3, "s", "stage 4 times out after this",
-        "nominal ≈ 60 ms (30 ms free fly + cone + 20 ms hub); the cone alone needs "
-        "J_m·Δω/T_c = 0.17 s for a 50 rad/s slip",
+        "nominal 47 ms (30 ms free fly, < 1 ms of cone slip, 17 ms on to 8.5 mm); the cone "
+        "alone needs J_m·Δω/T_c = 0.17 s for a 50 rad/s slip",
     )  # fmt: skip
     reinstate_timeout_margin: float = _param(
         0.1, "s", "stage 5 times out at t_reinstate + this (watchdog)",
@@ -232,13 +238,13 @@ class ControllerParameters:
         (40.0, 60.0, 85.0), "rad/s",
         "automatic schedule: upshift g -> g+1 when ω_f exceeds entry g-1 (n_gears-1 entries)",
         "≈ 500 rad/s motor speed before and ≈ 340 rad/s after each nominal upshift "
-        "(12, 18, 25.5 m/s at r_t = 0.3 m)",
+        "(12, 18, 25.5 m/s at r_t = 0.3 m)", "[E] this module",
     )  # fmt: skip
     downshift_wheel_speeds: tuple[float, ...] = _tuple_param(
         (30.0, 45.0, 65.0), "rad/s",
         "automatic schedule: downshift g+1 -> g when ω_f falls below entry g-1",
         "hysteresis of 25 % of the upshift speed, so a shift cannot be undone by the "
-        "vehicle-speed dip of the shift itself",
+        "vehicle-speed dip of the shift itself", "[E] this module",
     )  # fmt: skip
 
     def __post_init__(self) -> None:

@@ -42,8 +42,8 @@ gear g; 0 means no request (so holding a value is not a new request). Rules:
 * while driving, a shift whose synchronous motor speed i_g·ω_f exceeds max_motor_speed:
   rejected, logged;
 * during a shift: **queued**, one slot, the latest request wins (logged); it is evaluated by
-  the rules above as soon as the shift completes. A request for the gear the running shift
-  already targets cancels a queued one;
+  the rules above in the sample after the shift completes. A request for the gear the
+  running shift already targets cancels a queued one;
 * from neutral (driving with engaged_gear = 0, e.g. after a fault and reset) the shift
   starts at stage 3: there is no torque to release and no gear to pull out.
 
@@ -54,6 +54,7 @@ gear with nothing queued; an explicit request edge in the same sample takes prec
 from __future__ import annotations
 
 import math
+import numbers
 import warnings
 from collections.abc import Sequence
 from typing import Any
@@ -171,7 +172,8 @@ class ShiftController:
         """One sample: outputs for [t, t + h] from the measurements `inputs` at t.
 
         t [s] and h [s] > 0; t must not be earlier than the end of the previous step.
-        `inputs` is a :class:`ControllerInputs` (or any 8-sequence in its field order).
+        `inputs` is a :class:`ControllerInputs` (or any 8-sequence in its field order); the
+        Real ports take any finite real number, the Integer ports an integral value.
         Raises :class:`ControllerInputError` (state unchanged) on invalid t, h or inputs.
         """
         # ---- validation (fast path: one sum catches every NaN/inf among the reals) ----
@@ -463,16 +465,12 @@ class ShiftController:
 
 
 def _real(name: str, value: Any, unit: str) -> float:
-    if isinstance(value, bool):
-        raise ControllerInputError(f"input {name!r} must be a real number in {unit}, got {value!r}")
-    if not isinstance(value, int | float):
-        try:
-            value = float(value)  # numpy scalars and the like
-        except (TypeError, ValueError):
-            raise ControllerInputError(
-                f"input {name!r} must be a real number in {unit}, got {value!r} of type "
-                f"{type(value).__name__}"
-            ) from None
+    # Any real number (int, float, numpy scalar) is accepted, as on the fast path.
+    if not isinstance(value, numbers.Real):
+        raise ControllerInputError(
+            f"input {name!r} must be a real number in {unit}, got {value!r} of type "
+            f"{type(value).__name__}"
+        )
     value = float(value)
     if not math.isfinite(value):
         raise ControllerInputError(f"input {name!r} = {value!r} {unit} is not finite")

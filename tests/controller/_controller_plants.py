@@ -165,9 +165,10 @@ class MiniDriveline:
             slip = self.motor_speed - i * self.wheel_speed
             T_c = math.copysign(self.cone_torque, slip)
         w1 = self.motor_speed + (T_m - T_c) / J_M * dt
-        ww = self.wheel_speed + (
-            (RATIOS[self.side - 1] * T_c if T_c else 0.0) - self.road_torque
-        ) / J_VEHICLE * dt
+        ww = (
+            self.wheel_speed
+            + ((RATIOS[self.side - 1] * T_c if T_c else 0.0) - self.road_torque) / J_VEHICLE * dt
+        )
         if T_c:
             i = RATIOS[self.side - 1]
             if (w1 - i * ww) * (self.motor_speed - i * self.wheel_speed) <= 0.0:
@@ -215,15 +216,18 @@ def run(
     h: float = 1e-4,
     demand=200.0,
     request=lambda t: 0,
-    sensor=lambda y: y,
+    sensor=lambda t, y: y,
     start: float = 0.0,
 ) -> Trace:
-    """Close the loop: step k at t_k = start + k·h, controller first, plant over [t_k, t_k+h]."""
+    """Close the loop: step k at t_k = start + k·h, controller first, plant over [t_k, t_k+h].
+
+    `sensor(t, y)` maps the plant outputs to the measurements (fault injection).
+    """
     trace = Trace([], [], [])
     y = plant.outputs()
     for k in range(round(duration / h)):
         t = start + k * h
-        m = sensor(y)
+        m = sensor(t, y)
         d = demand(t) if callable(demand) else demand
         u = ctl.step(
             t,

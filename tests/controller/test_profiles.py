@@ -42,8 +42,8 @@ def test_strictly_decreasing_on_the_open_interval():
 
 
 def test_max_slope_and_where():
-    assert PSI_STEEPEST_S == pytest.approx(0.7598356856515925, rel=1e-15)
-    assert PSI_MAX_SLOPE == pytest.approx(2.17036, abs=5e-6)
+    assert abs(PSI_STEEPEST_S - 3.0**-0.25) < 1e-15
+    assert abs(PSI_MAX_SLOPE - 2.17036) < 5e-6
     s = np.linspace(0.0, 1.0, 200001)
     slopes = np.array([psi_slope(x) for x in s])
     k = int(np.argmin(slopes))

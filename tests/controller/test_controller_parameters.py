@@ -47,7 +47,7 @@ def test_derived_gains():
     assert Ki == pytest.approx(150.0**2 * 0.06, rel=1e-15)
     assert p.max_torque == 300.0
     assert p.total_ratio(1) == pytest.approx(12.6) and p.total_ratio(4) == pytest.approx(4.2)
-    with pytest.raises(ControllerParameterError, match="1..4"):
+    with pytest.raises(ControllerParameterError, match=r"1\.\.4"):
         p.total_ratio(5)
 
 
@@ -112,7 +112,7 @@ def test_t_D_sets_all_three_durations():
     assert (r.t_release, r.t_speed, r.t_reinstate) == (0.4, 0.1, 0.4)
     with pytest.raises(ControllerParameterError, match="do not combine it with 't_speed'"):
         ControllerParameters.from_mapping({"t_D": 0.4, "t_speed": 0.1})
-    with pytest.raises(ControllerParameterError, match="'t_release' = -0.1"):
+    with pytest.raises(ControllerParameterError, match=r"'t_release' = -0\.1"):
         ControllerParameters.from_mapping({"t_D": -0.1})
 
 

@@ -58,7 +58,9 @@ def test_declarations_are_complete():
 
 
 def test_output_types_match_the_declaration():
-    out = ShiftController().step(0.0, 1e-4, ControllerInputs(420.0, 400.0, 33.3, 33.3, 1, 9e-3, 200.0, 0))
+    out = ShiftController().step(
+        0.0, 1e-4, ControllerInputs(420.0, 400.0, 33.3, 33.3, 1, 9e-3, 200.0, 0)
+    )
     for port, value in zip(OUTPUT_PORTS, out, strict=True):
         assert type(value) is (int if port.type == "Integer" else float), port.name
 

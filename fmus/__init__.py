@@ -1,0 +1,1 @@
+"""FMU adapters (thin: ports ↔ components) and the build that packs them (`make fmus`)."""
