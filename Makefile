@@ -2,6 +2,7 @@
 #   make demo   set up .venv and run the main job (writes out/demo/)
 #   make test   set up .venv, lint, run the whole test suite
 #   make bench  micro-benchmarks (ratios against baselines measured in the same run)
+#   make fmus   build fmus/build/CamtPlant.fmu and ShiftController.fmu, fmpy-validate them
 #   make lint   ruff check + format check
 
 PYTHON ?= python3
@@ -9,13 +10,18 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup demo test lint format bench clean
+.PHONY: setup demo test lint format bench fmus clean
 
 setup: $(STAMP)
 
 # Re-install whenever the pins change. Debian packages that a dependency needs are installed
-# here too (none yet for the plant and controller).
+# here too: libtbb12 for ecospy (the `ecos` CLI runs the FMUs as a non-Python host).
 $(STAMP): pyproject.toml
+	@if ! ldconfig -p | grep -q libtbb.so.12; then \
+		if [ "$$(id -u)" = 0 ]; then \
+			apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libtbb12; \
+		else echo "note: install Debian's libtbb12 (as root) for the ecos tests"; fi; \
+	fi
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
@@ -37,6 +43,9 @@ test: lint
 
 bench: $(STAMP)
 	$(PY) -m bench.run
+
+fmus: $(STAMP)
+	$(PY) -m fmus.build
 
 clean:
 	rm -rf $(VENV) out report fmus/build .pytest_cache .ruff_cache

@@ -15,6 +15,7 @@ from .parameters import ControllerParameters, parameter_table
 from .ports import (
     INPUT_PORTS,
     OUTPUT_PORTS,
+    PARAMETER_PORTS,
     PORTS,
     ControllerInputs,
     ControllerOutputs,
@@ -28,6 +29,7 @@ from .stages import STAGE_NAMES, ControllerEvent, Stage
 __all__ = [
     "INPUT_PORTS",
     "OUTPUT_PORTS",
+    "PARAMETER_PORTS",
     "PORTS",
     "PSI_MAX_SLOPE",
     "STAGE_NAMES",

@@ -11,20 +11,28 @@ inputs measured at t and are meant to be applied by the plant over [t, t + h].
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from typing import Any, NamedTuple
+
+from .parameters import ControllerParameters
 
 
 class Port(NamedTuple):
-    """One port: FMI-style causality ("input"/"output") and type ("Real"/"Integer")."""
+    """One port, with the FMI 2.0 attributes the modelDescription needs (the same record as
+    the plant's, so that one builder and one connection check serve both)."""
 
     name: str
-    causality: str
-    type: str
+    causality: str  # "input" | "output" | "parameter"
+    type: str  # "Real" | "Integer" | "Boolean"
     unit: str
     description: str
-    start: float | int = 0
+    start: float | int | bool = 0
     #: names of the inputs whose value at t this output's value at t depends on
     depends_on: tuple[str, ...] = ()
+    variability: str = "continuous"  # "continuous" | "discrete" | "fixed" | "tunable"
+    minimum: float | None = None
+    maximum: float | None = None
 
 
 # Everything that can move the stage machine; torque_demand only shapes the torque command.
@@ -39,12 +47,18 @@ _STAGE_INPUTS = (
 _TORQUE_INPUTS = (*_STAGE_INPUTS, "torque_demand")
 
 
+def _variability(type_: str) -> str:
+    return "continuous" if type_ == "Real" else "discrete"
+
+
 def _in(name: str, type_: str, unit: str, description: str) -> Port:
-    return Port(name, "input", type_, unit, description, 0 if type_ == "Integer" else 0.0)
+    start = 0 if type_ == "Integer" else 0.0
+    return Port(name, "input", type_, unit, description, start, (), _variability(type_))
 
 
 def _out(name: str, type_: str, unit: str, description: str, depends: tuple[str, ...]) -> Port:
-    return Port(name, "output", type_, unit, description, 0 if type_ == "Integer" else 0.0, depends)
+    start = 0 if type_ == "Integer" else 0.0
+    return Port(name, "output", type_, unit, description, start, depends, _variability(type_))
 
 
 INPUT_PORTS: tuple[Port, ...] = (
@@ -85,7 +99,55 @@ OUTPUT_PORTS: tuple[Port, ...] = (
          _STAGE_INPUTS),
 )  # fmt: skip
 
-PORTS: tuple[Port, ...] = INPUT_PORTS + OUTPUT_PORTS
+
+def _parameter_ports() -> tuple[Port, ...]:
+    """Every ControllerParameters field as a fixed parameter (tuples as name_1 … name_n)."""
+    ports = []
+    for f in dataclasses.fields(ControllerParameters):
+        meta = f.metadata
+        unit = "" if meta["unit"] in ("1", "") else meta["unit"]
+        if f.type in ("bool", bool):
+            ports.append(Port(f.name, "parameter", "Boolean", "", meta["description"],
+                              f.default, (), "fixed"))  # fmt: skip
+            continue
+        if isinstance(f.default, tuple):
+            singular = f.name[:-1] if f.name.endswith("s") else f.name
+            for k, value in enumerate(f.default, start=1):
+                ports.append(Port(f"{singular}_{k}", "parameter", "Real", unit,
+                                  f"{meta['description']} (entry {k})", value, (), "fixed",
+                                  meta["minimum"]))  # fmt: skip
+            continue
+        maximum = meta["maximum"] if math.isfinite(meta["maximum"]) else None
+        ports.append(Port(f.name, "parameter", "Real", unit, meta["description"], f.default,
+                          (), "fixed", meta["minimum"], maximum))  # fmt: skip
+    return tuple(ports)
+
+
+PARAMETER_PORTS: tuple[Port, ...] = _parameter_ports()
+PORTS: tuple[Port, ...] = INPUT_PORTS + OUTPUT_PORTS + PARAMETER_PORTS
+
+
+def parameters_from_ports(values: dict[str, Any]) -> ControllerParameters:
+    """ControllerParameters from parameter-port values (name_k entries gathered into tuples)."""
+    tuples = {
+        f.name: (f.name[:-1] if f.name.endswith("s") else f.name)
+        for f in dataclasses.fields(ControllerParameters)
+        if isinstance(f.default, tuple)
+    }
+    overrides: dict[str, Any] = {}
+    gathered: dict[str, dict[int, float]] = {name: {} for name in tuples}
+    for name, value in values.items():
+        for field_name, singular in tuples.items():
+            prefix = f"{singular}_"
+            if name.startswith(prefix) and name[len(prefix) :].isdigit():
+                gathered[field_name][int(name[len(prefix) :])] = value
+                break
+        else:
+            overrides[name] = bool(value) if name == "auto_shift" else value
+    for field_name, entries in gathered.items():
+        if entries:
+            overrides[field_name] = tuple(entries[k] for k in sorted(entries))
+    return ControllerParameters.from_mapping(overrides)
 
 
 class ControllerInputs(NamedTuple):

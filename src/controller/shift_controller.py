@@ -167,6 +167,43 @@ class ShiftController:
         self._init_state()
         self.events.append(ControllerEvent(t, stage, DRIVING, "reset"))
 
+    #: every attribute that changes while the controller runs (its complete state)
+    _STATE_FIELDS = (
+        "_started", "_t_min", "_t_last", "_stage", "_t0", "_shift_t0", "_w_f", "_T_prev",
+        "_T0", "_gear_from", "_target", "_i_T", "_dw0", "_queued", "_last_request",
+        "_fault_reason", "last_shift_duration", "_h", "_alpha",
+    )  # fmt: skip
+
+    def get_state(self) -> dict[str, Any]:
+        """The complete internal state, JSON-serializable (non-finite floats as strings).
+
+        Saved and restored with :meth:`set_state`, the controller continues bit for bit.
+        """
+        values = {name: _encode(getattr(self, name)) for name in self._STATE_FIELDS}
+        values["current_loop"] = [self._current.integral, self._current.saturation]
+        values["speed_loop"] = [self._speed.integral, self._speed.error, self._speed.saturation]
+        values["n_events"] = len(self.events)
+        return values
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a state from :meth:`get_state`; events logged after it are dropped."""
+        try:
+            decoded = {name: _decode(state[name]) for name in self._STATE_FIELDS}
+            ci, cs = state["current_loop"]
+            si, se, ss = state["speed_loop"]
+            n_events = int(state["n_events"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ControllerInputError(f"not a controller state: {exc!r}") from None
+        for name, value in decoded.items():
+            setattr(self, name, value)
+        self._current.integral, self._current.saturation = float(ci), int(cs)
+        self._speed.integral, self._speed.error, self._speed.saturation = (
+            float(si),
+            float(se),
+            int(ss),
+        )
+        del self.events[n_events:]
+
     # ----------------------------------------------------------------- the step
     def step(self, t: float, h: float, inputs: Sequence[Any]) -> ControllerOutputs:
         """One sample: outputs for [t, t + h] from the measurements `inputs` at t.
@@ -488,3 +525,16 @@ def _integer(name: str, value: Any) -> int:
     if not exact:
         raise ControllerInputError(f"input {name!r} must be an integer, got {value!r}")
     return as_int
+
+
+def _encode(value: Any) -> Any:
+    """JSON-safe value: non-finite floats become the strings 'nan', 'inf', '-inf'."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    return value
+
+
+def _decode(value: Any) -> Any:
+    if isinstance(value, str) and value in ("nan", "inf", "-inf"):
+        return float(value)
+    return value

@@ -7,6 +7,7 @@ from types import SimpleNamespace
 from controller import (
     INPUT_PORTS,
     OUTPUT_PORTS,
+    PARAMETER_PORTS,
     PORTS,
     ControllerInputs,
     ControllerOutputs,
@@ -40,11 +41,22 @@ def test_names_and_order_are_pinned():
     assert tuple(p.name for p in OUTPUT_PORTS) == EXPECTED_OUTPUTS
     assert ControllerInputs._fields == EXPECTED_INPUTS
     assert ControllerOutputs._fields == EXPECTED_OUTPUTS
-    assert PORTS == INPUT_PORTS + OUTPUT_PORTS
+    assert PORTS == INPUT_PORTS + OUTPUT_PORTS + PARAMETER_PORTS
+
+
+def test_every_parameter_is_a_port_and_round_trips():
+    from controller import ControllerParameters
+    from controller.ports import parameters_from_ports
+
+    values = {p.name: p.start for p in PARAMETER_PORTS}
+    assert parameters_from_ports(values) == ControllerParameters()
+    changed = parameters_from_ports({**values, "upshift_wheel_speed_2": 70.0, "auto_shift": 1})
+    assert changed.upshift_wheel_speeds == (40.0, 70.0, 85.0) and changed.auto_shift is True
+    assert all(p.variability == "fixed" for p in PARAMETER_PORTS)
 
 
 def test_declarations_are_complete():
-    for p in PORTS:
+    for p in INPUT_PORTS + OUTPUT_PORTS:
         assert p.causality == ("input" if p in INPUT_PORTS else "output")
         assert p.type == ("Integer" if p.name in INTEGERS else "Real")
         assert p.description

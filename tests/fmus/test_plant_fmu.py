@@ -172,3 +172,14 @@ def test_input_ports_match_plant_inputs():
     from plant import PlantOutputs
 
     assert ("time", *OUT) == PlantOutputs._fields
+
+
+def test_docs_port_tables_are_generated_from_the_declarations():
+    from pathlib import Path
+
+    from fmus.port_table import render
+
+    committed = Path(__file__).resolve().parents[2] / "docs" / "PORTS.md"
+    assert committed.read_text() == render(), (
+        "regenerate: python -m fmus.port_table > docs/PORTS.md"
+    )

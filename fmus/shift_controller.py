@@ -1,0 +1,78 @@
+"""FMU adapter of the shift controller: ports ↔ :class:`controller.ShiftController`, nothing else.
+
+Built by `make fmus` into `fmus/build/ShiftController.fmu` (model identifier
+ShiftController). The build packs `src/controller` and `fmus/slave_support.py` under module
+names unique to this FMU and rewrites the two imports below accordingly.
+
+Outputs after a step from t to t + h are the controller's commands for [t + h, t + 2h],
+computed from the inputs set before that step (the measurements at t + h that the master
+passed on): with the plant's outputs at t + h as inputs, the loop closes over one
+communication step, as on an ECU.
+"""
+
+import warnings
+
+from pythonfmu.enums import Fmi2Status
+
+from controller import ControllerError, ControllerInputs
+from controller import ShiftController as Controller
+from controller.ports import PORTS, parameters_from_ports
+from fmus.slave_support import SafeSlave, StepRejectedError
+
+_PARAMETERS = tuple(p.name for p in PORTS if p.causality == "parameter")
+
+
+class ShiftController(SafeSlave):
+    """Five-stage clutchless-AMT shift controller with torque (current) and speed loops."""
+
+    author = "camt-cosim"
+    description = (
+        "Clutchless AMT shift controller: torque release, synchronizer disengagement, motor "
+        "speed synchronization, engagement, torque reinstatement (APVC 2015, PHYSICS.md)"
+    )
+    version = "0.1.0"
+    PORTS = PORTS
+    INPUT_ERRORS = (ControllerError,)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._controller = None
+        self._h = None
+
+    def _create(self, start_time: float) -> None:
+        params = parameters_from_ports({name: getattr(self, name) for name in _PARAMETERS})
+        self._controller = Controller(params)
+        self._h = None
+
+    def _inputs(self) -> ControllerInputs:
+        return ControllerInputs(
+            self.motor_speed,
+            self.motor_current,
+            self.wheel_speed,
+            self.output_speed,
+            self.engaged_gear,
+            self.sleeve_position,
+            self.torque_demand,
+            self.gear_request,
+        )
+
+    def _step(self, t: float, h: float) -> None:
+        if self._controller is None:
+            raise StepRejectedError("the controller was not initialized (see the earlier error)")
+        if h != self._h:  # the controller warns once per new sample period: pass it on
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                outputs = self._controller.step(t + h, h, self._inputs())
+            for w in caught:
+                self.log(str(w.message).replace("%", "%%"), Fmi2Status.warning)
+            self._h = h
+        else:
+            outputs = self._controller.step(t + h, h, self._inputs())
+        self._write_outputs(outputs)
+
+    def _component_state(self):
+        return {"controller": self._controller.get_state(), "h": self._h}
+
+    def _restore_component_state(self, state) -> None:
+        self._controller.set_state(state["controller"])
+        self._h = state["h"]
