@@ -149,6 +149,7 @@ class Plant:
         x = np.array(initial.state, dtype=float)
         if x.shape != (N_STATES,) or not np.all(np.isfinite(x)):
             raise PlantInputError(f"initial state must be {N_STATES} finite numbers, got {x!r}")
+        self._check_coupled(x, initial.sleeve)
         self._x = x
         self._sleeve = initial.sleeve
         self._t = float(start_time)
@@ -235,6 +236,7 @@ class Plant:
             raise PlantInputError(f"not a plant state: {exc!r}") from None
         if x.shape != (N_STATES,) or flows.shape != self._energy.flows.shape:
             raise PlantInputError("not a plant state: wrong state or energy vector length")
+        self._check_coupled(x, sleeve)
         self._x, self._sleeve, self._inputs, self._t = x, sleeve, inputs, t
         self._energy.flows, self._energy.lock = flows, lock
         self._energy.initial_stored = initial_stored
@@ -243,6 +245,18 @@ class Plant:
         self._resolved_key = self._resolved = self._quiet = None
         del self.events[n_events:]
         self._outputs = self._make_outputs(x.tolist(), sleeve, inputs, cone)
+
+    def _check_coupled(self, x: np.ndarray, sleeve: SleeveState) -> None:
+        """A closed transmission needs ω2 = i ω3: the first step would otherwise jump ω2."""
+        if sleeve.coupled:
+            if not 1 <= sleeve.side <= self.p.n_gears:
+                raise PlantInputError(f"sleeve coupled to gear {sleeve.side}, which does not exist")
+            i = self._ratios[sleeve.side]
+            if abs(x[W2] - i * x[W3]) > 1e-9 * max(1.0, abs(x[W2])):
+                raise PlantInputError(
+                    f"state coupled in gear {sleeve.side} needs sync speed = i·output speed "
+                    f"= {i * x[W3]!r} rad/s, got {x[W2]!r} rad/s"
+                )
 
     # ---------------------------------------------------------------- stepping
     def step(self, t: float, h: float, inputs: PlantInputs) -> PlantOutputs:
@@ -294,8 +308,11 @@ class Plant:
         self._energy.lock += lock_loss
         self._cone_torque_now = float(z[Z_U + U_TSYN])
         if events:
+            # an event (a slip reversal above all) can change what the last quiet step
+            # resolved — the cone's direction — without changing the sleeve: drop both caches
             self.events.extend(events)
             self._quiet = None
+            self._resolved_key = self._resolved = None
         self._outputs = self._make_outputs(xs, sleeve, self._inputs, self._cone_torque_now)
         return self._outputs
 

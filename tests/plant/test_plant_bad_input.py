@@ -116,3 +116,14 @@ def test_set_state_rejects_garbage():
     plant = Plant(PlantParameters())
     with pytest.raises(PlantInputError, match="not a plant state"):
         plant.set_state({"x": [1.0]})
+
+
+def test_coupled_state_must_satisfy_the_gear_constraint():
+    from plant import PlantInitialState
+
+    p = PlantParameters()
+    init = consistent_initial_state(p, 1, 10.0, 0.0)
+    bad = init.state.copy()
+    bad[2] += 5.0  # ω2 off i·ω3 by 5 rad/s in gear 1
+    with pytest.raises(PlantInputError, match="coupled in gear 1 needs sync speed"):
+        Plant(p, PlantInitialState(bad, init.sleeve, init.motor_voltage))

@@ -89,7 +89,10 @@ def test_4_lock_with_residual_slip_books_the_loss(params):
     locks = [e for e in run.plant.events if e.kind == "lock"]
     assert len(locks) == 1 and 0.01 < abs(locks[0].detail) < 5.0
     acc = run.plant.energy
-    assert acc.lock > 0.0
+    i = p.total_ratio(2)
+    formula = 0.5 * p.J2 * p.Jeq / (p.Jeq + i**2 * p.J2) * locks[0].detail ** 2
+    assert acc.lock == pytest.approx(formula, rel=1e-12)  # the slip the plant locked at
+    assert abs(acc.residual) < 1e-3 * acc.lock  # a dropped or doubled loss would show
     assert acc.relative_residual < 1e-6
 
 
