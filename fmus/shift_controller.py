@@ -4,17 +4,20 @@ Built by `make fmus` into `fmus/build/ShiftController.fmu` (model identifier
 ShiftController). The build packs `src/controller` and `fmus/slave_support.py` under module
 names unique to this FMU and rewrites the two imports below accordingly.
 
-Outputs after a step from t to t + h are the controller's commands for [t + h, t + 2h],
-computed from the inputs set before that step (the measurements at t + h that the master
-passed on): with the plant's outputs at t + h as inputs, the loop closes over one
-communication step, as on an ECU.
+Timing: `doStep(t, h)` takes the inputs set before it as the measurements at t + h and
+computes the commands for [t + h, t + 2h] (`ShiftController.step(t + h, h, inputs)`). Under
+Gauss–Seidel with the plant first those inputs are exactly the plant's outputs at t + h, and
+the loop closes over one communication step, as on an ECU; under Jacobi they are the
+plant's outputs at t (one step older). At the end of initialization the outputs are the
+bumpless holding command of `controller.initial_outputs` for the inputs set during
+initialization (the plant's outputs at t0).
 """
 
 import warnings
 
 from pythonfmu.enums import Fmi2Status
 
-from controller import ControllerError, ControllerInputs
+from controller import ControllerError, ControllerInputs, initial_outputs
 from controller import ShiftController as Controller
 from controller.ports import PORTS, parameters_from_ports
 from fmus.slave_support import SafeSlave, StepRejectedError
@@ -43,6 +46,8 @@ class ShiftController(SafeSlave):
         params = parameters_from_ports({name: getattr(self, name) for name in _PARAMETERS})
         self._controller = Controller(params)
         self._h = None
+        # outputs at t0, before any step, from the inputs the master set during initialization
+        self._write_outputs(initial_outputs(params, self._inputs()))
 
     def _inputs(self) -> ControllerInputs:
         return ControllerInputs(

@@ -1,7 +1,10 @@
-"""`camt`: the project's command line.
+"""`camt`: the project's command line. Exit codes: 0 ok, 1 run failed, 2 bad input.
 
-camt fmu-env [--format sh|env]     environment for non-Python FMI hosts (eval "$(camt fmu-env)")
-camt build-fmus [--out DIR]        build CamtPlant.fmu and ShiftController.fmu (= make fmus)
+camt run SCENARIO [--out DIR] [--backend fmu|monolithic] [--quiet]
+camt validate SCENARIO           check a scenario (schema, files, ports) without running
+camt compare A B [--rtol R]      compare two traces.csv signal by signal
+camt fmu-env [--format sh|env]   environment for non-Python FMI hosts (eval "$(camt fmu-env)")
+camt build-fmus [--out DIR]      build CamtPlant.fmu and ShiftController.fmu (= make fmus)
 """
 
 from __future__ import annotations
@@ -10,16 +13,105 @@ import argparse
 import sys
 from pathlib import Path
 
+OK, RUN_FAILED, BAD_INPUT = 0, 1, 2
+
+
+def _run(args) -> int:
+    from .metrics import table
+    from .runner import run_scenario
+    from .scenario import ScenarioError, load
+
+    try:
+        scenario = load(args.scenario)
+        out = args.out or Path("out") / scenario.name
+        outcome = run_scenario(scenario, out, backend=args.backend, quiet=args.quiet)
+    except ScenarioError as exc:
+        print(f"camt run: {exc}", file=sys.stderr)
+        return BAD_INPUT
+    r = outcome.result
+    if not args.quiet:
+        print(table(outcome.metrics))
+    us = 1e6 * r.wall_s / max(r.steps_done, 1)
+    steps = f"{r.steps_done}/{scenario.n_steps} steps of {scenario.step * 1e3:g} ms"
+    how = f"{args.backend}, {scenario.coupling}"
+    print(f"{scenario.name}: {steps} ({how}) in {r.wall_s:.1f} s, {us:.1f} us/step")
+    print(f"wrote {out}/traces.csv, metrics.json, speeds_accel_jerk.png, run.json")
+    if r.error is not None:
+        print(f"camt run: the run failed: {r.error}", file=sys.stderr)
+        print(
+            f"camt run: the trace up to t = {r.trace[-1, 0]:.6g} s is in {out}/traces.csv",
+            file=sys.stderr,
+        )
+        return RUN_FAILED
+    for f in outcome.failures:
+        print(f"camt run: expectation not met: {f}", file=sys.stderr)
+    return RUN_FAILED if outcome.failures else OK
+
+
+def _validate(args) -> int:
+    from .runner import check_ports, check_sample_rate, ensure_default_fmus
+    from .scenario import ScenarioError, load
+
+    try:
+        scenario = load(args.scenario)
+        ensure_default_fmus(scenario, quiet=True)
+        check_ports(scenario)
+    except ScenarioError as exc:
+        print(f"camt validate: {exc}", file=sys.stderr)
+        return BAD_INPUT
+    warning = check_sample_rate(scenario)
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
+    steps = f"{scenario.n_steps} steps of {scenario.step:g} s"
+    print(f"{args.scenario}: valid ({steps}, {scenario.coupling})")
+    return OK
+
+
+def _compare(args) -> int:
+    from .compare import compare, report
+    from .runner import read_trace
+
+    try:
+        a, b = read_trace(args.a), read_trace(args.b)
+        deviations = compare(a, b, args.rtol, args.atol)
+    except (OSError, ValueError) as exc:
+        print(f"camt compare: {exc}", file=sys.stderr)
+        return BAD_INPUT
+    print(report(deviations))
+    bad = [d.signal for d in deviations if not d.ok]
+    if bad:
+        print(f"camt compare: beyond rtol = {args.rtol:g}: {', '.join(bad)}", file=sys.stderr)
+        return RUN_FAILED
+    return OK
+
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="camt", description="clutchless-AMT co-simulation")
     sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a scenario (co-simulation or monolithic reference)")
+    run.add_argument("scenario", type=Path)
+    run.add_argument("--out", type=Path, default=None, help="output folder (default out/NAME)")
+    run.add_argument("--backend", choices=("fmu", "monolithic"), default="fmu")
+    run.add_argument("--quiet", action="store_true", help="no progress bar, no table")
+    val = sub.add_parser("validate", help="check a scenario without running it")
+    val.add_argument("scenario", type=Path)
+    cmp_ = sub.add_parser("compare", help="compare two traces.csv files")
+    cmp_.add_argument("a", type=Path)
+    cmp_.add_argument("b", type=Path)
+    cmp_.add_argument("--rtol", type=float, default=1e-9, help="relative to each signal's max")
+    cmp_.add_argument("--atol", type=float, default=0.0)
     env = sub.add_parser("fmu-env", help="print the environment non-Python FMI hosts need")
     env.add_argument("--format", choices=("sh", "env"), default="sh")
     build = sub.add_parser("build-fmus", help="build the FMUs and validate them with fmpy")
     build.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
 
+    if args.command == "run":
+        return _run(args)
+    if args.command == "validate":
+        return _validate(args)
+    if args.command == "compare":
+        return _compare(args)
     if args.command == "fmu-env":
         from .fmu_env import fmu_environment, render
 
@@ -27,13 +119,13 @@ def main(argv: list[str] | None = None) -> int:
             print(render(fmu_environment(), args.format))
         except RuntimeError as exc:
             print(f"camt fmu-env: {exc}", file=sys.stderr)
-            return 1
-        return 0
+            return RUN_FAILED
+        return OK
     if args.command == "build-fmus":
         from fmus.build import main as build_main
 
         return build_main([] if args.out is None else ["--out", str(args.out)])
-    return 2
+    return BAD_INPUT
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ from .ports import (
     inputs_from_plant,
 )
 from .profiles import PSI_MAX_SLOPE, psi, psi_and_slope, psi_slope
-from .shift_controller import ShiftController
+from .shift_controller import ShiftController, initial_outputs
 from .stages import STAGE_NAMES, ControllerEvent, Stage
 
 __all__ = [
@@ -44,6 +44,7 @@ __all__ = [
     "SampleRateWarning",
     "ShiftController",
     "Stage",
+    "initial_outputs",
     "inputs_from_plant",
     "parameter_table",
     "psi",

@@ -527,6 +527,19 @@ def _integer(name: str, value: Any) -> int:
     return as_int
 
 
+def initial_outputs(params: ControllerParameters, inputs: Sequence[Any]) -> ControllerOutputs:
+    """The command before the first sample: hold the measured current (bumpless start).
+
+    A co-simulation master needs the controller's outputs at t0, before any step: V =
+    Ke·ω1 + R·I keeps dI/dt = 0 (the plant's consistent initial state), the gear stays
+    selected, the actuator is off. Pure: the controller's state is not touched.
+    """
+    w1, i_m, _ww, _w3, eg, _xs, _Td, _req = inputs
+    v = params.Ke * w1 + params.R * i_m
+    v = max(-params.V_dc, min(params.V_dc, v))
+    return ControllerOutputs(v, int(eg), 0.0, DRIVING, params.KT * i_m, w1)
+
+
 def _encode(value: Any) -> Any:
     """JSON-safe value: non-finite floats become the strings 'nan', 'inf', '-inf'."""
     if isinstance(value, float) and not math.isfinite(value):

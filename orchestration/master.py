@@ -1,0 +1,186 @@
+"""The master algorithm: plant and controller coupled at a fixed communication step h.
+
+Time is an integer step count, t_k = t0 + k·h. The plant's inputs are the controller's
+outputs (motor_voltage, gear_select, sleeve_force) and the road grade; the controller's are
+the plant's measurements (motor_speed, motor_current, wheel_speed, output_speed,
+engaged_gear, sleeve_position), the torque demand and the gear request.
+
+Initialization: the plant is initialized first; its outputs at t0 (and the driver's inputs
+at t0) are set as the controller's inputs during its initialization, which answers with the
+bumpless holding command (`controller.initial_outputs`).
+
+Coupling schemes — when a controller output becomes visible to the plant:
+
+* **jacobi** (as Ecos and libcosim do it): at t_k read every output, set every input, step
+  both slaves from t_k. The plant's voltage over [t_k, t_k+1] was computed by the
+  controller's step from t_{k-1}, from the plant outputs at t_{k-1}: two steps of loop
+  delay. External inputs are evaluated at t_k.
+* **gauss-seidel**, order [plant, controller] (the default): step the plant from t_k with the
+  controller's last outputs, then give the controller the plant outputs at t_{k+1} (and the
+  external inputs at t_{k+1}) and step it. The voltage over [t_{k+1}, t_{k+2}] was computed
+  from the measurements at t_{k+1}: one step of delay, as on an ECU.
+  Order [controller, plant]: the controller steps first on the outputs at t_k.
+
+The monolithic backend runs this same loop on the in-process components, so that a
+difference between the two is an FMI packaging bug, not a different algorithm.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .driver import Driver
+from .scenario import Scenario
+from .slaves import ROLES
+
+PLANT_IN = tuple(p.name for p in ROLES["plant"][0])
+PLANT_OUT = tuple(p.name for p in ROLES["plant"][1])
+CTL_IN = tuple(p.name for p in ROLES["controller"][0])
+CTL_OUT = tuple(p.name for p in ROLES["controller"][1])
+EXTERNAL = ("torque_demand", "gear_request", "road_grade")
+SIGNALS = ("time", *PLANT_OUT, *CTL_OUT, *EXTERNAL)
+
+# where each input comes from: ("plant"|"controller", output index)
+_P_FROM_C = [CTL_OUT.index(n) for n in ("motor_voltage", "gear_select", "sleeve_force")]
+_C_FROM_P = [
+    PLANT_OUT.index(n)
+    for n in ("motor_speed", "motor_current", "wheel_speed", "output_speed", "engaged_gear",
+              "sleeve_position")
+]  # fmt: skip
+assert PLANT_IN == ("motor_voltage", "gear_select", "sleeve_force", "road_grade")
+assert CTL_IN[6:] == ("torque_demand", "gear_request")
+
+
+@dataclass
+class RunResult:
+    """What a run produced: the trace (rows × SIGNALS), timing, and the failure if any."""
+
+    trace: np.ndarray
+    steps_done: int
+    wall_s: float
+    time_in_slaves_s: float
+    error: Exception | None = None
+    plant_events: list | None = None
+    controller_events: list | None = None
+
+
+def run(
+    scenario: Scenario,
+    plant,
+    controller,
+    progress: Callable[[int, int], None] | None = None,
+    timed: bool = False,
+) -> RunResult:
+    """Co-simulate `scenario` with the two slaves; never raises for a slave failure (the
+    result carries the error and the trace recorded up to it)."""
+    h, n, t0 = scenario.step, scenario.n_steps, 0.0
+    every = scenario.record_every
+    driver = Driver(scenario, PLANT_OUT)
+    rows = np.full((n // every + 1, len(SIGNALS)), np.nan)
+    n_rec = 0
+    clock = time.perf_counter
+    in_slaves = 0.0
+    wall0 = clock()
+    k = 0
+    error = None
+
+    def record(t, yp, yc, ext):
+        nonlocal n_rec
+        rows[n_rec, 0] = t
+        rows[n_rec, 1 : 1 + len(yp)] = yp
+        rows[n_rec, 1 + len(yp) : 1 + len(yp) + len(yc)] = yc
+        rows[n_rec, -3:] = ext
+        n_rec += 1
+
+    try:
+        plant.initialize(t0, scenario.stop_time, None)
+        yp = plant.outputs
+        demand, request = driver.torque_demand(t0), driver.gear_request(t0, yp)
+        grade = driver.grade(t0, yp)
+        controller.initialize(
+            t0, scenario.stop_time, [yp[i] for i in _C_FROM_P] + [demand, request]
+        )
+        yc = controller.outputs
+        record(t0, yp, yc, (demand, request, grade))
+        jacobi = scenario.coupling == "jacobi"
+        plant_first = scenario.order[0] == "plant"
+        pset, pstep, cset, cstep = (
+            plant.set_inputs,
+            plant.step,
+            controller.set_inputs,
+            controller.step,
+        )
+        for k in range(n):
+            t = t0 + k * h
+            if jacobi:
+                yp, yc = plant.outputs, controller.outputs
+                grade = driver.grade(t, yp)
+                demand, request = driver.torque_demand(t), driver.gear_request(t, yp)
+                pset([yc[_P_FROM_C[0]], yc[_P_FROM_C[1]], yc[_P_FROM_C[2]], grade])
+                cset([yp[i] for i in _C_FROM_P] + [demand, request])
+                if timed:
+                    a = clock()
+                    pstep(t, h)
+                    cstep(t, h)
+                    in_slaves += clock() - a
+                else:
+                    pstep(t, h)
+                    cstep(t, h)
+            elif plant_first:
+                yc = controller.outputs
+                grade = driver.grade(t, plant.outputs)
+                pset([yc[_P_FROM_C[0]], yc[_P_FROM_C[1]], yc[_P_FROM_C[2]], grade])
+                a = clock() if timed else 0.0
+                pstep(t, h)
+                if timed:
+                    in_slaves += clock() - a
+                yp = plant.outputs
+                t1 = t0 + (k + 1) * h
+                demand, request = driver.torque_demand(t1), driver.gear_request(t1, yp)
+                cset([yp[i] for i in _C_FROM_P] + [demand, request])
+                a = clock() if timed else 0.0
+                cstep(t, h)
+                if timed:
+                    in_slaves += clock() - a
+            else:
+                yp = plant.outputs
+                demand, request = driver.torque_demand(t), driver.gear_request(t, yp)
+                cset([yp[i] for i in _C_FROM_P] + [demand, request])
+                cstep(t, h)
+                yc = controller.outputs
+                grade = driver.grade(t, yp)
+                pset([yc[_P_FROM_C[0]], yc[_P_FROM_C[1]], yc[_P_FROM_C[2]], grade])
+                pstep(t, h)
+            if (k + 1) % every == 0:
+                record(
+                    t0 + (k + 1) * h, plant.outputs, controller.outputs, (demand, request, grade)
+                )
+                if progress is not None and (k + 1) % (every * 200) == 0:
+                    progress(k + 1, n)
+        k = n
+    except Exception as exc:  # a slave failure: keep what was computed
+        error = exc
+    finally:
+        for slave in (plant, controller):
+            try:
+                slave.terminate()
+            except Exception as exc:  # pragma: no cover - terminate must not hide the cause
+                print(
+                    f"warning: terminating {getattr(slave, 'name', slave)}: {exc}", file=sys.stderr
+                )
+    if progress is not None:
+        progress(k, n)
+    return RunResult(
+        trace=rows[:n_rec],
+        steps_done=k,
+        wall_s=clock() - wall0,
+        time_in_slaves_s=in_slaves,
+        error=error,
+        plant_events=list(getattr(plant, "events", []) or []),
+        controller_events=list(getattr(controller, "events", []) or []),
+    )

@@ -1,0 +1,294 @@
+"""`camt run`: a scenario through the co-simulation (or the monolithic reference) to files.
+
+Writes into the output folder, also when the run fails (what was computed is kept):
+`traces.csv` (header = signal names, first column time), `metrics.json`,
+`speeds_accel_jerk.png`, and `run.json` (FMU SHA-256s and GUIDs, versions, scenario hash,
+step, coupling, wall time, steps, error).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import platform
+import sys
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import master
+from .metrics import shift_metrics
+from .scenario import DEFAULT_FMUS, MAX_OMEGA_C_H, Scenario, ScenarioError
+from .slaves import ROLES, FmuSlave, PythonController, PythonPlant
+
+VERSION = "0.1.0"
+
+
+@dataclass
+class Outcome:
+    exit_code: int
+    result: master.RunResult
+    metrics: dict
+    out_dir: Path
+    failures: list[str]
+
+
+def plant_parameter_values(scenario: Scenario) -> dict:
+    """The plant's parameter ports: the scenario's parameters plus the initial operating point."""
+    values = dict(scenario.plant.parameters)
+    torque = scenario.initial_torque
+    if torque is None:
+        d = scenario.torque_demand
+        torque = (d if isinstance(d, float) else d(0.0)) if scenario.initial_gear else 0.0
+    g = scenario.grade
+    values.update(
+        initial_gear=scenario.initial_gear,
+        initial_vehicle_speed=scenario.initial_speed,
+        initial_motor_torque=torque,
+        initial_road_grade=g if isinstance(g, float) else g(0.0),
+    )
+    return values
+
+
+def check_sample_rate(scenario: Scenario) -> str | None:
+    omega_c = float(scenario.controller.parameters.get("omega_c", 2000.0))
+    if omega_c * scenario.step > MAX_OMEGA_C_H:
+        return (
+            f"{scenario.path}: simulation.step = {scenario.step!r} s gives omega_c*h = "
+            f"{omega_c * scenario.step:.3g} > {MAX_OMEGA_C_H}: the sampled current loop loses "
+            f"its damping (PHYSICS.md §3); use step <= {MAX_OMEGA_C_H / omega_c:.3g} s"
+        )
+    return None
+
+
+def check_ports(scenario: Scenario) -> None:
+    """Each FMU's modelDescription against the contract (before anything is loaded)."""
+    from fmpy import read_model_description
+
+    for role, component in (("plant", scenario.plant), ("controller", scenario.controller)):
+        where = f"{scenario.path}: {role}.fmu"
+        try:
+            md = read_model_description(str(component.fmu))
+        except Exception as exc:
+            raise ScenarioError(where, f"not a readable FMU ({component.fmu}): {exc}") from None
+        if md.coSimulation is None:
+            raise ScenarioError(where, f"{component.fmu.name} does not support co-simulation")
+        variables = {v.name: v for v in md.modelVariables}
+        inputs, outputs = ROLES[role]
+        for port in (*inputs, *outputs):
+            name = component.port_map.get(port.name, port.name)
+            v = variables.get(name)
+            if v is None:
+                raise ScenarioError(
+                    where, f"{component.fmu.name} has no variable {name!r} for the {role}'s "
+                    f"{port.causality} {port.name!r} (add it to {role}.port_map)"
+                )  # fmt: skip
+            if v.causality != port.causality:
+                raise ScenarioError(
+                    where, f"{name!r} is a {v.causality}, the contract needs an {port.causality}"
+                )
+            if v.type != port.type:
+                raise ScenarioError(where, f"{name!r} is {v.type}, the contract needs {port.type}")
+            unit = getattr(v, "unit", None) or (v.declaredType.unit if v.declaredType else None)
+            if port.type == "Real" and unit and port.unit and unit != port.unit:
+                raise ScenarioError(where, f"{name!r} is in {unit}, the contract needs {port.unit}")
+        values = plant_parameter_values(scenario) if role == "plant" else component.parameters
+        for key in values:
+            name = component.port_map.get(key, key)
+            v = variables.get(name)
+            if v is None or v.causality != "parameter":
+                raise ScenarioError(
+                    f"{scenario.path}: {role}.parameters.{key}",
+                    f"{component.fmu.name} has no parameter {name!r}",
+                )
+
+
+def _sources_mtime() -> float:
+    root = DEFAULT_FMUS["plant"].parent.parent.parent
+    files = [
+        *root.glob("src/plant/*.py"),
+        *root.glob("src/controller/*.py"),
+        *root.glob("fmus/*.py"),
+    ]
+    return max(f.stat().st_mtime for f in files)
+
+
+def ensure_default_fmus(scenario: Scenario, quiet: bool) -> None:
+    """(Re)build the project's FMUs when a scenario uses them and they are missing or older
+    than their sources, so that a run never uses a stale packed copy."""
+    used = [c for c in (scenario.plant, scenario.controller) if c.default_fmu]
+    if not used:
+        return
+    newest = _sources_mtime()
+    if all(c.fmu.exists() and c.fmu.stat().st_mtime >= newest for c in used):
+        return
+    from fmus.build import SPECS, build
+
+    if not quiet:
+        print(
+            "building the default FMUs (missing or older than their sources) ...", file=sys.stderr
+        )
+    for spec in SPECS:
+        build(spec, DEFAULT_FMUS["plant"].parent)
+
+
+def make_slaves(scenario: Scenario, backend: str):
+    if backend == "monolithic":
+        return PythonPlant(plant_parameter_values(scenario)), PythonController(
+            scenario.controller.parameters
+        )
+    plant = FmuSlave(scenario.plant.fmu, "plant", plant_parameter_values(scenario),
+                     scenario.plant.port_map, "plant")  # fmt: skip
+    controller = FmuSlave(scenario.controller.fmu, "controller", scenario.controller.parameters,
+                          scenario.controller.port_map, "controller")  # fmt: skip
+    return plant, controller
+
+
+class Progress:
+    """A one-line progress bar on stderr (only on a terminal, and not with --quiet)."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled and sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.t0
+        if elapsed < 2.0 and done < total:
+            return  # short runs stay quiet
+        frac = done / total
+        eta = elapsed * (1 - frac) / frac if frac > 0 else math.inf
+        bar = "#" * int(30 * frac)
+        end = "\n" if done >= total else ""
+        print(
+            f"\r  [{bar:<30}] {100 * frac:5.1f} %  ETA {eta:5.1f} s",
+            end=end,
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def write_trace(path: Path, trace: np.ndarray) -> None:
+    header = ",".join(master.SIGNALS)
+    np.savetxt(path, trace, delimiter=",", header=header, comments="", fmt="%.17g")
+
+
+def read_trace(path: Path) -> dict[str, np.ndarray]:
+    with open(path) as f:
+        names = f.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {n: data[:, k] for k, n in enumerate(names)}
+
+
+def run_scenario(
+    scenario: Scenario, out_dir: Path, backend: str = "fmu", quiet: bool = False, plot: bool = True
+) -> Outcome:
+    """Run, write every output, return the outcome (exit code 0 ok, 1 run failed)."""
+    from plant.ports import parameters_from_ports
+
+    warning = check_sample_rate(scenario)
+    if warning and not quiet:
+        print(f"warning: {warning}", file=sys.stderr)
+    if backend == "fmu":
+        ensure_default_fmus(scenario, quiet)
+        check_ports(scenario)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the sample-rate warning was reported above
+        plant, controller = make_slaves(scenario, backend)
+        result = master.run(scenario, plant, controller, progress=Progress(not quiet))
+    write_trace(out_dir / "traces.csv", result.trace)
+    columns = {n: result.trace[:, k] for k, n in enumerate(master.SIGNALS)}
+    plant_params = parameters_from_ports(plant_parameter_values(scenario))
+    metrics = (
+        shift_metrics(columns, plant_params)
+        if len(result.trace) > 1
+        else {"shifts": [], "summary": {}}
+    )
+    failures = check_expectations(scenario, metrics)
+    metrics["expectations_failed"] = failures
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    if plot and len(result.trace) > 1:
+        from .plots import speeds_accel_jerk
+
+        title = f"{scenario.name}: {scenario.coupling}, h = {scenario.step * 1e3:g} ms ({backend})"
+        speeds_accel_jerk(columns, plant_params, out_dir / "speeds_accel_jerk.png", title)
+    manifest = {
+        "scenario": str(scenario.path),
+        "scenario_sha256": scenario.sha256,
+        "backend": backend,
+        "step": scenario.step,
+        "stop_time": scenario.stop_time,
+        "coupling": scenario.coupling,
+        "order": list(scenario.order),
+        "steps_done": result.steps_done,
+        "steps": scenario.n_steps,
+        "wall_s": result.wall_s,
+        "us_per_step": 1e6 * result.wall_s / max(result.steps_done, 1),
+        "error": None if result.error is None else str(result.error),
+        "versions": {
+            "camt-cosim": VERSION,
+            "python": platform.python_version(),
+            **_versions("numpy", "scipy", "fmpy", "pythonfmu"),
+        },
+    }
+    if backend == "fmu":
+        from fmpy import read_model_description
+
+        manifest["fmus"] = {
+            role: {
+                "path": str(c.fmu),
+                "sha256": _sha256(c.fmu),
+                "guid": read_model_description(str(c.fmu)).guid,
+            }
+            for role, c in (("plant", scenario.plant), ("controller", scenario.controller))
+        }
+    (out_dir / "run.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    code = 1 if result.error is not None or failures else 0
+    return Outcome(code, result, metrics, out_dir, failures)
+
+
+def _versions(*names: str) -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for n in names:
+        try:
+            out[n] = version(n)
+        except PackageNotFoundError:
+            out[n] = "not installed"
+    return out
+
+
+def check_expectations(scenario: Scenario, metrics: dict) -> list[str]:
+    """Every expectation the run misses, as a sentence."""
+    failures = []
+    shifts = metrics["shifts"]
+    for e in scenario.expectations:
+        targets = (
+            list(enumerate(shifts))
+            if e.shift is None
+            else [(e.shift, shifts[e.shift] if e.shift < len(shifts) else None)]
+        )
+        for k, s in targets:
+            if s is None:
+                failures.append(f"expected shift {k}, the run had {len(shifts)}")
+                continue
+            value = s.get(e.metric)
+            if not isinstance(value, int | float):
+                failures.append(f"shift {k} has no numeric metric {e.metric!r}")
+                continue
+            if e.minimum is not None and value < e.minimum:
+                failures.append(f"shift {k}: {e.metric} = {value:.6g} < min {e.minimum:.6g}")
+            if e.maximum is not None and value > e.maximum:
+                failures.append(f"shift {k}: {e.metric} = {value:.6g} > max {e.maximum:.6g}")
+    return failures

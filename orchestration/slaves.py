@@ -1,0 +1,274 @@
+"""The two kinds of co-simulation slave the master drives, behind one small interface.
+
+    slave.initialize(start, stop, inputs)   set start values/parameters, inputs, init mode
+    slave.set_inputs(values)                inputs in the contract's input-port order
+    slave.step(t, h)                        one communication step from t
+    slave.outputs                           outputs in the contract's output-port order
+
+:class:`FmuSlave` drives an FMU through fmpy's low-level FMU2Slave (value references resolved
+once, inputs set and outputs read in one batch per type, every status checked).
+:class:`PythonPlant` and :class:`PythonController` call the very `src/` objects the FMUs
+wrap, with the adapters' timing — the monolithic reference.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+from dataclasses import dataclass, field
+
+from controller import ControllerInputs, ShiftController, initial_outputs
+from controller.ports import INPUT_PORTS as CONTROLLER_INPUTS
+from controller.ports import OUTPUT_PORTS as CONTROLLER_OUTPUTS
+from controller.ports import parameters_from_ports as controller_parameters
+from plant import Plant, PlantInputs, consistent_initial_state
+from plant.ports import INPUT_PORTS as PLANT_INPUTS
+from plant.ports import OUTPUT_PORTS as PLANT_OUTPUTS
+from plant.ports import PARAMETER_PORTS as PLANT_PARAMETERS
+from plant.ports import parameters_from_ports as plant_parameters
+
+ROLES = {
+    "plant": (PLANT_INPUTS, PLANT_OUTPUTS),
+    "controller": (CONTROLLER_INPUTS, CONTROLLER_OUTPUTS),
+}
+
+
+class SlaveError(RuntimeError):
+    """A slave failed: which one, which call, at what time, with its log tail."""
+
+    def __init__(self, name: str, call: str, time: float, status: str, detail: str, log=()):
+        self.name, self.call, self.time, self.status = name, call, time, status
+        self.log = list(log)
+        tail = "".join(f"\n    [{m}]" for m in self.log[-8:])
+        super().__init__(
+            f"{name}: {call} at t = {time:.6g} s returned {status}: {detail}"
+            + (f"\n  FMU log:{tail}" if tail else "")
+        )
+
+
+# ---------------------------------------------------------------------- Python backend
+class PythonPlant:
+    """The plant component in-process (no FMI), with the FMU adapter's semantics."""
+
+    name = "plant (python)"
+
+    def __init__(self, parameters: dict) -> None:
+        values = {p.name: p.start for p in PLANT_PARAMETERS}
+        values.update(parameters)
+        self._values = values
+        self._params = plant_parameters(values)
+        self._plant: Plant | None = None
+        self._inputs = PlantInputs()
+        self.outputs: list = []
+
+    def initialize(self, start: float, stop: float, inputs: list) -> None:
+        v = self._values
+        init = consistent_initial_state(
+            self._params, int(v["initial_gear"]), float(v["initial_vehicle_speed"]),
+            float(v["initial_motor_torque"]), road_grade=float(v["initial_road_grade"]),
+        )  # fmt: skip
+        self._plant = Plant(self._params, init, start_time=start)
+        self.outputs = list(self._plant.outputs[1:])
+
+    def set_inputs(self, values: list) -> None:
+        self._inputs = PlantInputs(*values)
+
+    def step(self, t: float, h: float) -> None:
+        try:
+            self.outputs = list(self._plant.step(t, h, self._inputs)[1:])
+        except Exception as exc:
+            raise SlaveError(self.name, "step", t, "error", str(exc)) from exc
+
+    def terminate(self) -> None:
+        pass
+
+    @property
+    def events(self):
+        return self._plant.events if self._plant else []
+
+
+class PythonController:
+    """The shift controller in-process (no FMI), with the FMU adapter's semantics."""
+
+    name = "controller (python)"
+
+    def __init__(self, parameters: dict) -> None:
+        self._params = controller_parameters(parameters)
+        self._ctl = ShiftController(self._params)
+        self._inputs: ControllerInputs | None = None
+        self.outputs: list = []
+
+    def initialize(self, start: float, stop: float, inputs: list) -> None:
+        self._inputs = ControllerInputs(*inputs)
+        self.outputs = list(initial_outputs(self._params, self._inputs))
+
+    def set_inputs(self, values: list) -> None:
+        self._inputs = ControllerInputs(*values)
+
+    def step(self, t: float, h: float) -> None:
+        try:
+            self.outputs = list(self._ctl.step(t + h, h, self._inputs))
+        except Exception as exc:
+            raise SlaveError(self.name, "step", t, "error", str(exc)) from exc
+
+    def terminate(self) -> None:
+        pass
+
+    @property
+    def events(self):
+        return self._ctl.events
+
+
+# ---------------------------------------------------------------------- FMU backend
+_STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+
+
+@dataclass
+class _Batch:
+    """Value references of one type, and where their values go in the port-ordered list."""
+
+    refs: list[int] = field(default_factory=list)
+    positions: list[int] = field(default_factory=list)
+
+
+class FmuSlave:
+    """An FMU driven through fmpy's FMU2Slave, with the contract's port order.
+
+    Args:
+        path: the FMU.
+        role: "plant" or "controller" (whose port contract applies).
+        parameters: start values of parameters, by FMU variable name after `port_map`.
+        port_map: contract name → the FMU's variable name (a third-party FMU's own names).
+        name: the instance name used in messages.
+    """
+
+    def __init__(self, path, role: str, parameters: dict, port_map: dict, name: str) -> None:
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+        self.name = name
+        self.path = path
+        self.md = read_model_description(str(path))
+        self.log: list[str] = []
+        self.events: list = []
+        self._dead = False  # after Fatal: no further call
+        self._unzipdir = extract(str(path))
+        self._variables = {v.name: v for v in self.md.modelVariables}
+        inputs, outputs = ROLES[role]
+        rename = lambda n: port_map.get(n, n)  # noqa: E731
+        self._in = self._batches([rename(p.name) for p in inputs])
+        self._out = self._batches([rename(p.name) for p in outputs])
+        self._n_out = len(outputs)
+        self._parameters = {port_map.get(k, k): v for k, v in parameters.items()}
+
+        def logger(_env, _instance, status, category, message):
+            self.log.append(f"{_STATUS.get(status, status)} {message.decode(errors='replace')}")
+
+        self._logger = fmi2CallbackLoggerTYPE(logger)  # keep a reference: C holds a pointer
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = self._logger
+        self._fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self._unzipdir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+        self._call(
+            "instantiate", 0.0, lambda: self._fmu.instantiate(callbacks=callbacks, loggingOn=True)
+        )
+        self.outputs: list = [0.0] * self._n_out
+        fmu = self._fmu
+        self._get_real, self._get_int = fmu.getReal, fmu.getInteger
+        self._set_real, self._set_int = fmu.setReal, fmu.setInteger
+        self._do_step = fmu.doStep
+
+    def _batches(self, names: list[str]) -> tuple[_Batch, _Batch]:
+        reals, ints = _Batch(), _Batch()
+        for k, n in enumerate(names):
+            v = self._variables[n]
+            batch = reals if v.type == "Real" else ints
+            batch.refs.append(v.valueReference)
+            batch.positions.append(k)
+        return reals, ints
+
+    def _call(self, call: str, t: float, fn):
+        if self._dead:
+            raise SlaveError(self.name, call, t, "refused", "the instance returned Fatal before")
+        try:
+            return fn()
+        except Exception as exc:
+            self._fail(call, t, exc)
+
+    def _fail(self, call: str, t: float, exc: Exception):
+        status_code = getattr(exc, "status", None)
+        if status_code is None:  # not an FMI status: a crash of the binding itself
+            raise SlaveError(self.name, call, t, "exception", repr(exc), self.log) from exc
+        if status_code >= 4:
+            self._dead = True  # fmi2Fatal: the standard allows no further call
+        status = _STATUS.get(status_code, str(status_code))
+        raise SlaveError(self.name, call, t, status, str(exc), self.log) from None
+
+    def _set_parameters(self) -> None:
+        reals = [(self._variables[k].valueReference, float(v)) for k, v in self._parameters.items()
+                 if self._variables[k].type == "Real"]  # fmt: skip
+        ints = [(self._variables[k].valueReference, int(v)) for k, v in self._parameters.items()
+                if self._variables[k].type in ("Integer", "Enumeration")]  # fmt: skip
+        bools = [(self._variables[k].valueReference, bool(v)) for k, v in self._parameters.items()
+                 if self._variables[k].type == "Boolean"]  # fmt: skip
+        fmu = self._fmu
+        if reals:
+            fmu.setReal([r for r, _ in reals], [v for _, v in reals])
+        if ints:
+            fmu.setInteger([r for r, _ in ints], [v for _, v in ints])
+        if bools:
+            fmu.setBoolean([r for r, _ in bools], [v for _, v in bools])
+
+    def initialize(self, start: float, stop: float, inputs: list | None) -> None:
+        fmu = self._fmu
+        self._call(
+            "setupExperiment", start, lambda: fmu.setupExperiment(startTime=start, stopTime=stop)
+        )
+        self._call("enterInitializationMode", start, fmu.enterInitializationMode)
+        self._call("setParameters", start, self._set_parameters)
+        if inputs is not None:
+            self._call("setInputs", start, lambda: self.set_inputs(inputs))
+        self._call("exitInitializationMode", start, fmu.exitInitializationMode)
+        self._call("getOutputs", start, self._read)
+        if self.log and any(m.startswith(("Error", "Fatal")) for m in self.log):
+            raise SlaveError(
+                self.name, "exitInitializationMode", start, "Error", "see the log", self.log
+            )
+
+    def set_inputs(self, values: list) -> None:
+        reals, ints = self._in
+        if reals.refs:
+            self._set_real(reals.refs, [float(values[k]) for k in reals.positions])
+        if ints.refs:
+            self._set_int(ints.refs, [int(values[k]) for k in ints.positions])
+
+    def _read(self) -> None:
+        reals, ints = self._out
+        out = self.outputs
+        for k, v in zip(reals.positions, self._get_real(reals.refs), strict=True):
+            out[k] = v
+        if ints.refs:
+            for k, v in zip(ints.positions, self._get_int(ints.refs), strict=True):
+                out[k] = v
+
+    def step(self, t: float, h: float) -> None:
+        if self._dead:
+            raise SlaveError(self.name, "doStep", t, "refused", "the instance returned Fatal")
+        try:
+            self._do_step(t, h)
+        except Exception as exc:
+            self._fail("doStep", t, exc)
+        self._read()
+
+    def terminate(self) -> None:
+        if self._dead:
+            return
+        with contextlib.suppress(Exception):  # after Error, terminate may be refused
+            self._fmu.terminate()
+        with contextlib.suppress(Exception):
+            self._fmu.freeInstance()
+        shutil.rmtree(self._unzipdir, ignore_errors=True)
