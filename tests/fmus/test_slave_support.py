@@ -24,6 +24,12 @@ class _Exploding(SafeSlave):
             raise ZeroDivisionError("50% of %s went wrong")
         self._write_outputs([self.x * 2])
 
+    def _component_state(self):
+        return {"calls": self.calls}
+
+    def _restore_component_state(self, state):
+        self.calls = state["calls"]
+
 
 def _slave():
     s = _Exploding(instance_name="probe")
