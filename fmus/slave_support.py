@@ -78,6 +78,48 @@ class SafeSlave(Fmi2Slave):
                 )
             )
         self._output_names = tuple(p.name for p in self.PORTS if p.causality == "output")
+        # value reference → attribute name, per type; value references are declaration order
+        by_type: dict[str, dict[int, str]] = {"Real": {}, "Integer": {}, "Boolean": {}}
+        settable: dict[str, dict[int, str]] = {"Real": {}, "Integer": {}, "Boolean": {}}
+        for vr, port in enumerate(self.PORTS):
+            by_type[port.type][vr] = port.name
+            if port.causality != "output":
+                settable[port.type][vr] = port.name
+        self._get_names, self._set_names = by_type, settable
+
+    # ------------------------------------------------------------------ fast value access
+    # pythonfmu's own getters go through a lambda and an isinstance per variable; these read
+    # the instance dict directly. A value reference of the wrong type raises KeyError, as
+    # pythonfmu's TypeError would; writing an output is refused with a logged error.
+    def get_real(self, vrs):
+        d, names = self.__dict__, self._get_names["Real"]
+        return [float(d[names[vr]]) for vr in vrs]
+
+    def get_integer(self, vrs):
+        d, names = self.__dict__, self._get_names["Integer"]
+        return [int(d[names[vr]]) for vr in vrs]
+
+    def get_boolean(self, vrs):
+        d, names = self.__dict__, self._get_names["Boolean"]
+        return [bool(d[names[vr]]) for vr in vrs]
+
+    def _set(self, kind: str, vrs, values) -> None:
+        d, names = self.__dict__, self._set_names[kind]
+        for vr, value in zip(vrs, values, strict=True):
+            name = names.get(vr)
+            if name is None:
+                self._log_error(f"set{kind}: value reference {vr} is not a settable {kind}")
+            else:
+                d[name] = value
+
+    def set_real(self, vrs, values):
+        self._set("Real", vrs, values)
+
+    def set_integer(self, vrs, values):
+        self._set("Integer", vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._set("Boolean", vrs, values)
 
     # ------------------------------------------------------------------ FMI hooks
     def setup_experiment(self, start_time: float, stop_time: float | None, tolerance):

@@ -14,6 +14,7 @@ wrap, with the adapters' timing — the monolithic reference.
 from __future__ import annotations
 
 import contextlib
+import math
 import shutil
 from dataclasses import dataclass, field
 
@@ -123,6 +124,14 @@ class PythonController:
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
 
+class _StatusError(Exception):
+    """A failing FMI status returned on the hot path (same role as fmpy's FMICallException)."""
+
+    def __init__(self, status: int) -> None:
+        super().__init__(f"status {status} ({_STATUS.get(status, '?')})")
+        self.status = status
+
+
 @dataclass
 class _Batch:
     """Value references of one type, and where their values go in the port-ordered list."""
@@ -177,10 +186,72 @@ class FmuSlave:
             "instantiate", 0.0, lambda: self._fmu.instantiate(callbacks=callbacks, loggingOn=True)
         )
         self.outputs: list = [0.0] * self._n_out
+        self._bind_hot_path()
+
+    def _bind_hot_path(self) -> None:
+        """Raw ctypes entry points and preallocated arrays for the per-step calls.
+
+        fmpy's convenience wrappers build new ctypes arrays and go through a generic
+        dispatcher on every call; the per-step path here resolves everything once and checks
+        the returned status itself (the same check: anything worse than Warning fails).
+        """
+        from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2ValueReference
+
         fmu = self._fmu
-        self._get_real, self._get_int = fmu.getReal, fmu.getInteger
-        self._set_real, self._set_int = fmu.setReal, fmu.setInteger
-        self._do_step = fmu.doStep
+        raw = fmu._functions
+        comp = fmu.component
+
+        def arrays(batch: _Batch, ctype):
+            n = len(batch.refs)
+            return (fmi2ValueReference * n)(*batch.refs), (ctype * max(n, 1))(), n
+
+        (in_r, in_i), (out_r, out_i) = self._in, self._out
+        self._in_real, self._in_int = arrays(in_r, fmi2Real), arrays(in_i, fmi2Integer)
+        self._out_real, self._out_int = arrays(out_r, fmi2Real), arrays(out_i, fmi2Integer)
+        set_real, set_int = raw["fmi2SetReal"], raw["fmi2SetInteger"]
+        get_real, get_int = raw["fmi2GetReal"], raw["fmi2GetInteger"]
+        do_step = raw["fmi2DoStep"]
+        in_r_pos, in_i_pos = in_r.positions, in_i.positions
+        out_r_pos, out_i_pos = out_r.positions, out_i.positions
+        vr_in_r, buf_in_r, n_in_r = self._in_real
+        vr_in_i, buf_in_i, n_in_i = self._in_int
+        vr_out_r, buf_out_r, n_out_r = self._out_real
+        vr_out_i, buf_out_i, n_out_i = self._out_int
+        outputs = self.outputs
+
+        last_ints: list = [None]
+
+        def set_inputs(values) -> int:
+            for j, k in enumerate(in_r_pos):
+                buf_in_r[j] = values[k]
+            status = set_real(comp, vr_in_r, n_in_r, buf_in_r) if n_in_r else 0
+            if n_in_i:
+                ints = [int(values[k]) for k in in_i_pos]
+                if ints != last_ints[0]:  # gears and requests rarely change: set on change
+                    for j, v in enumerate(ints):
+                        buf_in_i[j] = v
+                    status = max(status, set_int(comp, vr_in_i, n_in_i, buf_in_i))
+                    last_ints[0] = ints
+            return status
+
+        def step_and_read(t: float, h: float) -> tuple[int, str]:
+            status = do_step(comp, t, h, 1)
+            if status > 1:
+                return status, "doStep"
+            status = get_real(comp, vr_out_r, n_out_r, buf_out_r)
+            if status > 1:
+                return status, "getReal"
+            for j, k in enumerate(out_r_pos):
+                outputs[k] = buf_out_r[j]
+            if n_out_i:
+                status = get_int(comp, vr_out_i, n_out_i, buf_out_i)
+                if status > 1:
+                    return status, "getInteger"
+                for j, k in enumerate(out_i_pos):
+                    outputs[k] = buf_out_i[j]
+            return 0, ""
+
+        self._set_inputs_raw, self._step_and_read = set_inputs, step_and_read
 
     def _batches(self, names: list[str]) -> tuple[_Batch, _Batch]:
         reals, ints = _Batch(), _Batch()
@@ -240,29 +311,26 @@ class FmuSlave:
             )
 
     def set_inputs(self, values: list) -> None:
-        reals, ints = self._in
-        if reals.refs:
-            self._set_real(reals.refs, [float(values[k]) for k in reals.positions])
-        if ints.refs:
-            self._set_int(ints.refs, [int(values[k]) for k in ints.positions])
+        status = self._set_inputs_raw(values)
+        if status > 1:
+            self._fail("setReal/setInteger", math.nan, _StatusError(status))
 
     def _read(self) -> None:
         reals, ints = self._out
+        fmu = self._fmu
         out = self.outputs
-        for k, v in zip(reals.positions, self._get_real(reals.refs), strict=True):
+        for k, v in zip(reals.positions, fmu.getReal(reals.refs), strict=True):
             out[k] = v
         if ints.refs:
-            for k, v in zip(ints.positions, self._get_int(ints.refs), strict=True):
+            for k, v in zip(ints.positions, fmu.getInteger(ints.refs), strict=True):
                 out[k] = v
 
     def step(self, t: float, h: float) -> None:
         if self._dead:
             raise SlaveError(self.name, "doStep", t, "refused", "the instance returned Fatal")
-        try:
-            self._do_step(t, h)
-        except Exception as exc:
-            self._fail("doStep", t, exc)
-        self._read()
+        status, call = self._step_and_read(t, h)
+        if status:
+            self._fail(call, t, _StatusError(status))
 
     def terminate(self) -> None:
         if self._dead:
