@@ -1,5 +1,5 @@
 # camt-cosim: the one entry point for humans and CI.
-#   make demo   set up .venv and run the main job (writes out/demo/)
+#   make demo   set up .venv and run the paper's Figure 5 scenario (writes out/demo/)
 #   make test   set up .venv, lint, run the whole test suite
 #   make bench  micro-benchmarks (ratios against baselines measured in the same run)
 #   make fmus   build fmus/build/CamtPlant.fmu and ShiftController.fmu, fmpy-validate them
@@ -27,8 +27,10 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# The main job on its embedded default: the paper's Figure 5 scenario through the
+# co-simulation of the two FMUs (built on first use), metrics table printed, plot written.
 demo: $(STAMP)
-	$(PY) -m orchestration.plant_demo --out out/demo
+	$(VENV)/bin/camt run scenarios/paper_fig5_td200.yaml --out out/demo
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

@@ -49,11 +49,12 @@ def _run(args) -> int:
 
 
 def _validate(args) -> int:
-    from .runner import check_ports, check_sample_rate, ensure_default_fmus
+    from .runner import check_ports, check_sample_rate, check_signals, ensure_default_fmus
     from .scenario import ScenarioError, load
 
     try:
         scenario = load(args.scenario)
+        check_signals(scenario)
         ensure_default_fmus(scenario, quiet=True)
         check_ports(scenario)
     except ScenarioError as exc:

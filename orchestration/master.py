@@ -79,9 +79,10 @@ def run(
     """Co-simulate `scenario` with the two slaves; never raises for a slave failure (the
     result carries the error and the trace recorded up to it)."""
     h, n, t0 = scenario.step, scenario.n_steps, 0.0
-    every = scenario.record_every
+    # every communication point is kept (metrics need the full rate); the trace file is
+    # written at the scenario's record interval
     driver = Driver(scenario, PLANT_OUT)
-    rows = np.full((n // every + 1, len(SIGNALS)), np.nan)
+    rows = np.full((n + 1, len(SIGNALS)), np.nan)
     n_rec = 0
     clock = time.perf_counter
     in_slaves = 0.0
@@ -156,12 +157,9 @@ def run(
                 grade = driver.grade(t, yp)
                 pset([yc[_P_FROM_C[0]], yc[_P_FROM_C[1]], yc[_P_FROM_C[2]], grade])
                 pstep(t, h)
-            if (k + 1) % every == 0:
-                record(
-                    t0 + (k + 1) * h, plant.outputs, controller.outputs, (demand, request, grade)
-                )
-                if progress is not None and (k + 1) % (every * 200) == 0:
-                    progress(k + 1, n)
+            record(t0 + (k + 1) * h, plant.outputs, controller.outputs, (demand, request, grade))
+            if progress is not None and (k + 1) % 2000 == 0:
+                progress(k + 1, n)
         k = n
     except Exception as exc:  # a slave failure: keep what was computed
         error = exc

@@ -148,6 +148,6 @@ def table(metrics: dict) -> str:
             f"{ms('speed_sync')} {ms('engage')} {ms('reinstate')} {s['peak_jerk']:7.1f} "
             f"{s['peak_jerk_lp10']:7.1f} {s['min_acceleration']:6.2f} "
             f"{s['max_acceleration']:6.2f} "
-            f"{s['torque_hole_impulse']:7.0f} {s['sync_friction_energy']:6.2f}"
+            f"{s['torque_hole_impulse']:7.0f} {s['sync_friction_energy']:6.3f}"
         )
     return "\n".join(lines)

@@ -89,8 +89,9 @@ def check_ports(scenario: Scenario) -> None:
                 )  # fmt: skip
             if v.causality != port.causality:
                 raise ScenarioError(
-                    where, f"{name!r} is a {v.causality}, the contract needs an {port.causality}"
-                )
+                    where, f"{name!r} has causality {v.causality!r}, the {role} contract needs "
+                    f"{port.causality!r}"
+                )  # fmt: skip
             if v.type != port.type:
                 raise ScenarioError(where, f"{name!r} is {v.type}, the contract needs {port.type}")
             unit = getattr(v, "unit", None) or (v.declaredType.unit if v.declaredType else None)
@@ -126,14 +127,23 @@ def ensure_default_fmus(scenario: Scenario, quiet: bool) -> None:
     newest = _sources_mtime()
     if all(c.fmu.exists() and c.fmu.stat().st_mtime >= newest for c in used):
         return
-    from fmus.build import SPECS, build
-
     if not quiet:
         print(
             "building the default FMUs (missing or older than their sources) ...", file=sys.stderr
         )
-    for spec in SPECS:
-        build(spec, DEFAULT_FMUS["plant"].parent)
+    build_fmus(DEFAULT_FMUS["plant"].parent)
+
+
+def build_fmus(out: Path) -> None:
+    """`python -m fmus.build --out OUT` in a child process: the builder imports and
+    instantiates the adapters, which must not leave FMU modules in this (host) process."""
+    import subprocess
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "fmus.build", "--out", str(out)], capture_output=True, text=True
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(f"building the FMUs failed:\n{proc.stdout}{proc.stderr}")
 
 
 def make_slaves(scenario: Scenario, backend: str):
@@ -177,12 +187,28 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def write_trace(path: Path, trace: np.ndarray) -> None:
-    header = ",".join(master.SIGNALS)
-    np.savetxt(path, trace, delimiter=",", header=header, comments="", fmt="%.17g")
+def write_trace(path: Path, trace: np.ndarray, signals: tuple[str, ...] | None = None) -> None:
+    """traces.csv: time first, then `signals` (default: every signal), full precision."""
+    names = ["time", *(s for s in (signals or master.SIGNALS[1:]) if s != "time")]
+    columns = [master.SIGNALS.index(n) for n in names]
+    np.savetxt(
+        path, trace[:, columns], delimiter=",", header=",".join(names), comments="", fmt="%.17g"
+    )
+
+
+def check_signals(scenario: Scenario) -> None:
+    """Every name in record.signals is a signal of the trace."""
+    import difflib
+
+    for name in scenario.signals or ():
+        if name not in master.SIGNALS:
+            close = difflib.get_close_matches(name, master.SIGNALS, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ScenarioError(f"{scenario.path}: record.signals", f"no signal {name!r}{hint}")
 
 
 def read_trace(path: Path) -> dict[str, np.ndarray]:
+    """traces.csv as signal name → column."""
     with open(path) as f:
         names = f.readline().strip().split(",")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
@@ -195,6 +221,7 @@ def run_scenario(
     """Run, write every output, return the outcome (exit code 0 ok, 1 run failed)."""
     from plant.ports import parameters_from_ports
 
+    check_signals(scenario)
     warning = check_sample_rate(scenario)
     if warning and not quiet:
         print(f"warning: {warning}", file=sys.stderr)
@@ -206,7 +233,7 @@ def run_scenario(
         warnings.simplefilter("ignore")  # the sample-rate warning was reported above
         plant, controller = make_slaves(scenario, backend)
         result = master.run(scenario, plant, controller, progress=Progress(not quiet))
-    write_trace(out_dir / "traces.csv", result.trace)
+    write_trace(out_dir / "traces.csv", result.trace[:: scenario.record_every], scenario.signals)
     columns = {n: result.trace[:, k] for k, n in enumerate(master.SIGNALS)}
     plant_params = parameters_from_ports(plant_parameter_values(scenario))
     metrics = (

@@ -178,7 +178,9 @@ class _Node:
         if key in self.value:
             return self.value[key]
         if default is ...:
-            raise ScenarioError(self.where(key), "required key is missing")
+            typo = difflib.get_close_matches(key, [str(k) for k in self.value], n=1)
+            hint = f" (is {typo[0]!r} a misspelling? did you mean {key!r})" if typo else ""
+            raise ScenarioError(self.where(key), f"required key is missing{hint}")
         return default
 
     def child(self, key: str, default: Any = ...) -> _Node:

@@ -14,12 +14,10 @@ PROBE = Path(__file__).with_name("fmu_probe.py")
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
-    from fmus.build import SPECS, build
+    from orchestration.runner import build_fmus
 
     out = tmp_path_factory.mktemp("fmus")
-    for spec in SPECS:
-        if spec.adapter.exists():
-            build(spec, out)
+    build_fmus(out)  # in a child process: no FMU module is imported into the test process
     return out
 
 
