@@ -12,7 +12,7 @@ import os
 import platform
 from pathlib import Path
 
-SUITES = ("bench.bench_plant", "bench.bench_controller")
+SUITES = ("bench.bench_plant", "bench.bench_controller", "bench.bench_cosim")
 
 
 def main() -> None:

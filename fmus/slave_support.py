@@ -199,8 +199,7 @@ class SafeSlave(Fmi2Slave):
             raise StepRejectedError(f"step to t = {t + h!r} s goes past the stop time {stop!r} s")
 
     def _write_outputs(self, values) -> None:
-        for name, value in zip(self._output_names, values, strict=True):
-            setattr(self, name, value)
+        self.__dict__.update(zip(self._output_names, values, strict=True))
 
     def _log_error(self, message: str) -> None:
         self.log(escape_log(message), Fmi2Status.error)

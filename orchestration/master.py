@@ -110,12 +110,20 @@ def run(
         record(t0, yp, yc, (demand, request, grade))
         jacobi = scenario.coupling == "jacobi"
         plant_first = scenario.order[0] == "plant"
-        pset, pstep, cset, cstep = (
-            plant.set_inputs,
-            plant.step,
-            controller.set_inputs,
-            controller.step,
-        )
+        pset, pstep = plant.set_inputs, plant.step
+        cset, cstep = controller.set_inputs, controller.step
+        if timed:  # time every call into a slave: what is left of the wall time is the master's
+            spent = [0.0]
+
+            def timing(fn):
+                def call(*args):
+                    a = clock()
+                    fn(*args)
+                    spent[0] += clock() - a
+
+                return call
+
+            pset, pstep, cset, cstep = map(timing, (pset, pstep, cset, cstep))
         for k in range(n):
             t = t0 + k * h
             if jacobi:
@@ -124,30 +132,18 @@ def run(
                 demand, request = driver.torque_demand(t), driver.gear_request(t, yp)
                 pset([yc[_P_FROM_C[0]], yc[_P_FROM_C[1]], yc[_P_FROM_C[2]], grade])
                 cset([yp[i] for i in _C_FROM_P] + [demand, request])
-                if timed:
-                    a = clock()
-                    pstep(t, h)
-                    cstep(t, h)
-                    in_slaves += clock() - a
-                else:
-                    pstep(t, h)
-                    cstep(t, h)
+                pstep(t, h)
+                cstep(t, h)
             elif plant_first:
                 yc = controller.outputs
                 grade = driver.grade(t, plant.outputs)
                 pset([yc[_P_FROM_C[0]], yc[_P_FROM_C[1]], yc[_P_FROM_C[2]], grade])
-                a = clock() if timed else 0.0
                 pstep(t, h)
-                if timed:
-                    in_slaves += clock() - a
                 yp = plant.outputs
                 t1 = t0 + (k + 1) * h
                 demand, request = driver.torque_demand(t1), driver.gear_request(t1, yp)
                 cset([yp[i] for i in _C_FROM_P] + [demand, request])
-                a = clock() if timed else 0.0
                 cstep(t, h)
-                if timed:
-                    in_slaves += clock() - a
             else:
                 yp = plant.outputs
                 demand, request = driver.torque_demand(t), driver.gear_request(t, yp)
@@ -173,6 +169,8 @@ def run(
                 )
     if progress is not None:
         progress(k, n)
+    if timed and k:
+        in_slaves = spent[0]
     return RunResult(
         trace=rows[:n_rec],
         steps_done=k,
