@@ -46,8 +46,9 @@ def run() -> list[tuple[str, float, str]]:
         floor_scenario = dataclasses.replace(scenario, shifts=())
 
         def floor():
-            return (FmuSlave(out / "FloorPlant.fmu", "plant", {}, {}, "floor plant"),
-                    FmuSlave(out / "FloorController.fmu", "controller", {}, {}, "floor controller"))  # fmt: skip
+            plant = FmuSlave(out / "FloorPlant.fmu", "plant", {}, {}, "floor plant")
+            ctl = FmuSlave(out / "FloorController.fmu", "controller", {}, {}, "floor controller")
+            return plant, ctl
 
         f = _median_run(floor, floor_scenario)
         c = _median_run(lambda: make_slaves(scenario, "fmu"), scenario)
