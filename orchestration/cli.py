@@ -3,6 +3,7 @@
 camt run SCENARIO [--out DIR] [--backend fmu|monolithic] [--quiet]
 camt validate SCENARIO           check a scenario (schema, files, ports) without running
 camt compare A B [--rtol R]      compare two traces.csv signal by signal
+camt convergence SCENARIO        co-simulation at h, h/2, h/4 against a fine reference
 camt fmu-env [--format sh|env]   environment for non-Python FMI hosts (eval "$(camt fmu-env)")
 camt build-fmus [--out DIR]      build CamtPlant.fmu and ShiftController.fmu (= make fmus)
 """
@@ -86,6 +87,34 @@ def _compare(args) -> int:
     return OK
 
 
+def _convergence(args) -> int:
+    import dataclasses
+
+    from . import convergence
+    from .scenario import ScenarioError, load
+
+    try:
+        scenario = load(args.scenario)
+        if args.stop is not None:
+            n = round(args.stop / scenario.step)
+            if n < 1 or abs(n * scenario.step - args.stop) > 1e-9 * args.stop:
+                raise ScenarioError(f"{args.scenario}: --stop", "must be a multiple of the step")
+            scenario = dataclasses.replace(scenario, stop_time=args.stop, n_steps=n)
+    except ScenarioError as exc:
+        print(f"camt convergence: {exc}", file=sys.stderr)
+        return BAD_INPUT
+    try:
+        result = convergence.study(scenario, levels=args.levels, fine=args.fine)
+    except RuntimeError as exc:
+        print(f"camt convergence: {exc}", file=sys.stderr)
+        return RUN_FAILED
+    print(convergence.report(result))
+    out = args.out or Path("out") / f"{scenario.name}_convergence"
+    convergence.write(result, out, f"{scenario.name}: {scenario.coupling}")
+    print(f"wrote {out}/convergence.json, convergence.png")
+    return OK
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="camt", description="clutchless-AMT co-simulation")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -101,6 +130,12 @@ def main(argv: list[str] | None = None) -> int:
     cmp_.add_argument("b", type=Path)
     cmp_.add_argument("--rtol", type=float, default=1e-9, help="relative to each signal's max")
     cmp_.add_argument("--atol", type=float, default=0.0)
+    conv = sub.add_parser("convergence", help="co-simulation at h, h/2, h/4 vs a fine reference")
+    conv.add_argument("scenario", type=Path)
+    conv.add_argument("--levels", type=int, default=3, help="number of step sizes (h, h/2, …)")
+    conv.add_argument("--fine", type=int, default=16, help="reference step = h / FINE")
+    conv.add_argument("--stop", type=float, default=None, help="shorter stop time [s]")
+    conv.add_argument("--out", type=Path, default=None)
     env = sub.add_parser("fmu-env", help="print the environment non-Python FMI hosts need")
     env.add_argument("--format", choices=("sh", "env"), default="sh")
     build = sub.add_parser("build-fmus", help="build the FMUs and validate them with fmpy")
@@ -113,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         return _validate(args)
     if args.command == "compare":
         return _compare(args)
+    if args.command == "convergence":
+        return _convergence(args)
     if args.command == "fmu-env":
         from .fmu_env import fmu_environment, render
 

@@ -104,3 +104,42 @@ def test_compare_reports_and_exits(tmp_path, capsys):
     assert "vehicle_speed" in printed.err
     line = next(ln for ln in printed.out.splitlines() if ln.startswith("vehicle_speed"))
     assert "NO" in line and "0.3000" in line  # row 300 at 1 ms: t = 0.3 s
+
+
+def test_threshold_request_and_grade_over_distance(tmp_path):
+    """A shift requested when vehicle_speed crosses 11 m/s, on a grade table over distance."""
+    text = """\
+name: threshold
+controller: {parameters: {t_D: 0.05}}
+simulation: {step: 1.0e-4, stop_time: 0.8}
+initial: {gear: 1, vehicle_speed: 10.0}
+driver:
+  torque_demand: 200.0
+  shifts: [{when: {signal: vehicle_speed, above: 11.0}, gear: 2}]
+road:
+  grade: {over: distance, table: [[0.0, 0.0], [2.0, 0.0], [3.0, 0.05]]}
+record: {interval: 1.0e-4}
+"""
+    out = tmp_path / "o"
+    assert main(["run", str(_scenario(tmp_path, text)), "--out", str(out), "--quiet"]) == 0
+    t = read_trace(out / "traces.csv")
+    first_request = np.flatnonzero(t["gear_request"] == 2)[0]
+    assert t["vehicle_speed"][first_request] > 11.0 > t["vehicle_speed"][first_request - 2]
+    x, grade = t["vehicle_position"], t["road_grade"]
+    beyond = x > 3.0 + 0.05  # grade is evaluated at the start of each step: one step behind
+    assert np.all(grade[beyond] == 0.05) and np.all(grade[x < 2.0] == 0.0)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert [s["to_gear"] for s in metrics["shifts"]] == [2]
+
+
+def test_convergence_study_runs_and_reports_orders(tmp_path, capsys):
+    path = _scenario(tmp_path, SHORT)
+    out = tmp_path / "conv"
+    assert main(["convergence", str(path), "--stop", "0.2", "--levels", "2", "--fine", "4",
+                 "--out", str(out)]) == 0  # fmt: skip
+    printed = capsys.readouterr().out
+    assert "order" in printed and "vehicle_speed" in printed
+    result = json.loads((out / "convergence.json").read_text())
+    assert len(result["steps"]) == 2 and all(len(e) == 2 for e in result["errors"].values())
+    assert all(np.isfinite(e).all() for e in result["errors"].values())
+    assert (out / "convergence.png").stat().st_size > 5000
