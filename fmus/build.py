@@ -36,6 +36,8 @@ class FmuSpec:
     package: str  # the component package under src/
     ports_module: str  # module (inside the package) holding PORTS
     exclude: tuple[str, ...] = ()  # package files the FMU does not need
+    #: outputs change at a communication point when inputs are set (False: only in doStep)
+    feedthrough: bool = False
 
     @property
     def adapter(self) -> Path:
@@ -106,7 +108,7 @@ def _rewrite_model_description(fmu: Path, ports, spec: FmuSpec) -> None:
     with zipfile.ZipFile(fmu) as z:
         entries = {info.filename: z.read(info.filename) for info in z.infolist()}
     entries["modelDescription.xml"] = model_description.complete(
-        entries["modelDescription.xml"], ports, VERSION
+        entries["modelDescription.xml"], ports, VERSION, feedthrough=spec.feedthrough
     )
     tmp = fmu.with_suffix(".fmu.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:

@@ -33,8 +33,16 @@ def _fmt(value) -> str:
     return repr(float(value))
 
 
-def complete(xml: bytes, ports, version: str, stop_time: float = 10.0) -> bytes:
-    """The modelDescription `xml` completed from `ports` (a sequence of port records)."""
+def complete(
+    xml: bytes, ports, version: str, stop_time: float = 10.0, feedthrough: bool = True
+) -> bytes:
+    """The modelDescription `xml` completed from `ports` (a sequence of port records).
+
+    `feedthrough=False`: the adapter computes its outputs only inside doStep, so at a
+    communication point no output depends directly on an input (FMI's `dependencies`
+    describe exactly that) and every output gets `dependencies=""`, whatever the component's
+    algorithmic dependencies (`depends_on`, documented in docs/PORTS.md) are.
+    """
     root = ET.fromstring(xml)
     root.set("version", version)
     by_name = {p.name: p for p in ports}
@@ -77,10 +85,11 @@ def complete(xml: bytes, ports, version: str, stop_time: float = 10.0) -> bytes:
     if outputs:
         node = ET.SubElement(structure, "Outputs")
         for p in outputs:
-            deps = " ".join(str(index[d]) for d in p.depends_on)
+            direct = p.depends_on if feedthrough else ()
+            deps = " ".join(str(index[d]) for d in direct)
             attrib = {"index": str(index[p.name]), "dependencies": deps}
             if deps:
-                attrib["dependenciesKind"] = " ".join("dependent" for _ in p.depends_on)
+                attrib["dependenciesKind"] = " ".join("dependent" for _ in direct)
             ET.SubElement(node, "Unknown", attrib)
         initial = ET.SubElement(structure, "InitialUnknowns")
         for p in outputs:

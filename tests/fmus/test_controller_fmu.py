@@ -64,11 +64,14 @@ def test_model_description_is_the_port_declaration(controller_fmu):
         assert int(sv.get("valueReference")) == vr
         assert (sv.get("causality"), sv.get("variability")) == (port.causality, port.variability)
         assert sv[0].tag == port.type
+    # the adapter computes its commands inside doStep: no output depends directly on an input
+    # at a communication point, so FMI's dependencies are empty (the algorithmic
+    # dependencies, `depends_on`, are documented in docs/PORTS.md)
     index = {p.name: k + 1 for k, p in enumerate(PORTS)}
     outputs = root.find("ModelStructure/Outputs").findall("Unknown")
-    for unknown, port in zip(outputs, OUTPUT_PORTS, strict=True):
-        deps = [int(d) for d in unknown.get("dependencies").split()]
-        assert deps == [index[d] for d in port.depends_on]
+    assert [int(u.get("index")) for u in outputs] == [index[p.name] for p in OUTPUT_PORTS]
+    assert all(u.get("dependencies") == "" for u in outputs)
+    assert all(p.depends_on for p in OUTPUT_PORTS)
 
 
 def test_packed_fmu_equals_the_python_component(controller_fmu, tmp_path):
