@@ -222,8 +222,7 @@ class FmuSlave:
         last_ints: list = [None]
 
         def set_inputs(values) -> int:
-            for j, k in enumerate(in_r_pos):
-                buf_in_r[j] = values[k]
+            buf_in_r[:n_in_r] = [values[k] for k in in_r_pos]  # one C-level copy
             status = set_real(comp, vr_in_r, n_in_r, buf_in_r) if n_in_r else 0
             if n_in_i:
                 ints = [int(values[k]) for k in in_i_pos]
@@ -241,14 +240,14 @@ class FmuSlave:
             status = get_real(comp, vr_out_r, n_out_r, buf_out_r)
             if status > 1:
                 return status, "getReal"
-            for j, k in enumerate(out_r_pos):
-                outputs[k] = buf_out_r[j]
+            for k, v in zip(out_r_pos, buf_out_r[:n_out_r]):  # slicing: one C-level copy
+                outputs[k] = v
             if n_out_i:
                 status = get_int(comp, vr_out_i, n_out_i, buf_out_i)
                 if status > 1:
                     return status, "getInteger"
-                for j, k in enumerate(out_i_pos):
-                    outputs[k] = buf_out_i[j]
+                for k, v in zip(out_i_pos, buf_out_i[:n_out_i]):
+                    outputs[k] = v
             return 0, ""
 
         self._set_inputs_raw, self._step_and_read = set_inputs, step_and_read
