@@ -240,13 +240,13 @@ class FmuSlave:
             status = get_real(comp, vr_out_r, n_out_r, buf_out_r)
             if status > 1:
                 return status, "getReal"
-            for k, v in zip(out_r_pos, buf_out_r[:n_out_r]):  # slicing: one C-level copy
+            for k, v in zip(out_r_pos, buf_out_r[:n_out_r], strict=True):  # one C-level copy
                 outputs[k] = v
             if n_out_i:
                 status = get_int(comp, vr_out_i, n_out_i, buf_out_i)
                 if status > 1:
                     return status, "getInteger"
-                for k, v in zip(out_i_pos, buf_out_i[:n_out_i]):
+                for k, v in zip(out_i_pos, buf_out_i[:n_out_i], strict=True):
                     outputs[k] = v
             return 0, ""
 
