@@ -10,7 +10,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup demo test lint format bench fmus clean
+.PHONY: setup demo test lint format bench fmus paper clean
 
 setup: $(STAMP)
 
@@ -48,6 +48,11 @@ bench: $(STAMP)
 
 fmus: $(STAMP)
 	$(PY) -m fmus.build
+
+# The paper's study: every scenarios/paper_*.yaml through the co-simulation of the FMUs,
+# figures in the paper's layout, comparison plot and report/README.md.
+paper: $(STAMP)
+	$(PY) -m orchestration.paper --out report
 
 clean:
 	rm -rf $(VENV) out report fmus/build .pytest_cache .ruff_cache

@@ -13,6 +13,7 @@ wrap, with the adapters' timing — the monolithic reference.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import math
 import shutil
@@ -124,6 +125,34 @@ class PythonController:
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
 
+_EXTRACTED: dict[tuple, str] = {}
+
+
+def _extracted(path, extract) -> str:
+    """One extraction per FMU file and process, shared by all its instances.
+
+    Each extraction holds its own copy of the pythonfmu binary, and every copy that is loaded
+    stays loaded (with its static state) until the process exits: extracting per run piles up
+    copies, and their teardown at exit was seen to corrupt the heap after many runs. Keyed by
+    path, size and mtime, so a rebuilt FMU is extracted afresh. Removed at exit.
+    """
+    from pathlib import Path
+
+    p = Path(path).resolve()
+    st = p.stat()
+    key = (str(p), st.st_size, st.st_mtime_ns)
+    folder = _EXTRACTED.get(key)
+    if folder is None:
+        folder = _EXTRACTED[key] = extract(str(p))
+    return folder
+
+
+@atexit.register
+def _remove_extractions() -> None:
+    for folder in _EXTRACTED.values():
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 class _StatusError(Exception):
     """A failing FMI status returned on the hot path (same role as fmpy's FMICallException)."""
 
@@ -161,7 +190,7 @@ class FmuSlave:
         self.log: list[str] = []
         self.events: list = []
         self._dead = False  # after Fatal: no further call
-        self._unzipdir = extract(str(path))
+        self._unzipdir = _extracted(path, extract)
         self._variables = {v.name: v for v in self.md.modelVariables}
         inputs, outputs = ROLES[role]
         rename = lambda n: port_map.get(n, n)  # noqa: E731
@@ -338,4 +367,3 @@ class FmuSlave:
             self._fmu.terminate()
         with contextlib.suppress(Exception):
             self._fmu.freeInstance()
-        shutil.rmtree(self._unzipdir, ignore_errors=True)
