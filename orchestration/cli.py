@@ -166,5 +166,12 @@ def main(argv: list[str] | None = None) -> int:
     return BAD_INPUT
 
 
+def entry() -> None:
+    """The `camt` console script: main() and an exit that survives FMU teardown."""
+    from .slaves import exit_process
+
+    exit_process(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

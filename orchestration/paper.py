@@ -695,4 +695,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from .slaves import exit_process
+
+    exit_process(main())

@@ -128,6 +128,31 @@ _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pend
 _EXTRACTED: dict[tuple, str] = {}
 
 
+def fmus_were_loaded() -> bool:
+    """Whether this process has loaded an FMU binary (see :func:`exit_process`)."""
+    return bool(_EXTRACTED)
+
+
+def exit_process(code: int) -> None:
+    """Exit with `code`; after FMUs were loaded, without the interpreter's teardown.
+
+    pythonfmu binaries loaded into a Python host were seen to corrupt the heap while the
+    interpreter finalizes ("corrupted double-linked list", exit 134), after every output was
+    written — sporadically, more often after many runs in one process. Everything is flushed
+    and closed by the time this is called, so skipping the teardown loses nothing and keeps
+    the exit code the caller's.
+    """
+    import os
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if fmus_were_loaded():
+        _remove_extractions()
+        os._exit(code)
+    sys.exit(code)
+
+
 def _extracted(path, extract) -> str:
     """One extraction per FMU file and process, shared by all its instances.
 
