@@ -4,6 +4,7 @@ camt run SCENARIO [--out DIR] [--backend fmu|monolithic] [--quiet]
 camt validate SCENARIO           check a scenario (schema, files, ports) without running
 camt compare A B [--rtol R]      compare two traces.csv signal by signal
 camt convergence SCENARIO        co-simulation at h, h/2, h/4 against a fine reference
+camt check-fmu FMU --role R      does a (third-party) FMU fit the plant/controller contract?
 camt fmu-env [--format sh|env]   environment for non-Python FMI hosts (eval "$(camt fmu-env)")
 camt build-fmus [--out DIR]      build CamtPlant.fmu and ShiftController.fmu (= make fmus)
 """
@@ -115,6 +116,28 @@ def _convergence(args) -> int:
     return OK
 
 
+def _check_fmu(args) -> int:
+    from .conformance import check_fmu
+    from .scenario import ScenarioError, read_yaml
+
+    port_map = {}
+    if args.port_map is not None:
+        try:
+            port_map = read_yaml(args.port_map)
+        except ScenarioError as exc:
+            print(f"camt check-fmu: {exc}", file=sys.stderr)
+            return BAD_INPUT
+        if not isinstance(port_map, dict) or not all(
+            isinstance(k, str) and isinstance(v, str) for k, v in port_map.items()
+        ):
+            print(f"camt check-fmu: {args.port_map}: expected a mapping of contract name: FMU name",
+                  file=sys.stderr)  # fmt: skip
+            return BAD_INPUT
+    report = check_fmu(args.fmu, args.role, port_map)
+    print(report.text())
+    return OK if report.ok else RUN_FAILED
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="camt", description="clutchless-AMT co-simulation")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -136,6 +159,10 @@ def main(argv: list[str] | None = None) -> int:
     conv.add_argument("--fine", type=int, default=16, help="reference step = h / FINE")
     conv.add_argument("--stop", type=float, default=None, help="shorter stop time [s]")
     conv.add_argument("--out", type=Path, default=None)
+    chk = sub.add_parser("check-fmu", help="check an FMU against the plant/controller contract")
+    chk.add_argument("fmu", type=Path)
+    chk.add_argument("--role", choices=("plant", "controller"), required=True)
+    chk.add_argument("--port-map", type=Path, default=None, help="YAML: contract name: FMU name")
     env = sub.add_parser("fmu-env", help="print the environment non-Python FMI hosts need")
     env.add_argument("--format", choices=("sh", "env"), default="sh")
     build = sub.add_parser("build-fmus", help="build the FMUs and validate them with fmpy")
@@ -150,6 +177,8 @@ def main(argv: list[str] | None = None) -> int:
         return _compare(args)
     if args.command == "convergence":
         return _convergence(args)
+    if args.command == "check-fmu":
+        return _check_fmu(args)
     if args.command == "fmu-env":
         from .fmu_env import fmu_environment, render
 

@@ -23,7 +23,7 @@ import numpy as np
 from . import master
 from .metrics import shift_metrics
 from .scenario import DEFAULT_FMUS, MAX_OMEGA_C_H, Scenario, ScenarioError
-from .slaves import ROLES, FmuSlave, PythonController, PythonPlant
+from .slaves import FmuSlave, PythonController, PythonPlant
 
 VERSION = "0.1.0"
 
@@ -66,37 +66,21 @@ def check_sample_rate(scenario: Scenario) -> str | None:
 
 
 def check_ports(scenario: Scenario) -> None:
-    """Each FMU's modelDescription against the contract (before anything is loaded)."""
+    """Each FMU's modelDescription against the contract (before anything is loaded): the
+    conformance check of `camt check-fmu`, then the scenario's parameters."""
     from fmpy import read_model_description
 
+    from .conformance import check_fmu
+
     for role, component in (("plant", scenario.plant), ("controller", scenario.controller)):
-        where = f"{scenario.path}: {role}.fmu"
-        try:
-            md = read_model_description(str(component.fmu))
-        except Exception as exc:
-            raise ScenarioError(where, f"not a readable FMU ({component.fmu}): {exc}") from None
-        if md.coSimulation is None:
-            raise ScenarioError(where, f"{component.fmu.name} does not support co-simulation")
-        variables = {v.name: v for v in md.modelVariables}
-        inputs, outputs = ROLES[role]
-        for port in (*inputs, *outputs):
-            name = component.port_map.get(port.name, port.name)
-            v = variables.get(name)
-            if v is None:
-                raise ScenarioError(
-                    where, f"{component.fmu.name} has no variable {name!r} for the {role}'s "
-                    f"{port.causality} {port.name!r} (add it to {role}.port_map)"
-                )  # fmt: skip
-            if v.causality != port.causality:
-                raise ScenarioError(
-                    where, f"{name!r} has causality {v.causality!r}, the {role} contract needs "
-                    f"{port.causality!r}"
-                )  # fmt: skip
-            if v.type != port.type:
-                raise ScenarioError(where, f"{name!r} is {v.type}, the contract needs {port.type}")
-            unit = getattr(v, "unit", None) or (v.declaredType.unit if v.declaredType else None)
-            if port.type == "Real" and unit and port.unit and unit != port.unit:
-                raise ScenarioError(where, f"{name!r} is in {unit}, the contract needs {port.unit}")
+        report = check_fmu(component.fmu, role, component.port_map)
+        error = report.first_error()
+        if error is not None:
+            port = f"{error.port}: " if error.port else ""
+            raise ScenarioError(
+                f"{scenario.path}: {role}.fmu", f"{component.fmu.name}: {port}{error.message}"
+            )
+        variables = {v.name: v for v in read_model_description(str(component.fmu)).modelVariables}
         values = plant_parameter_values(scenario) if role == "plant" else component.parameters
         for key in values:
             name = component.port_map.get(key, key)

@@ -88,7 +88,9 @@ def test_wrong_role_fmu_names_the_missing_port(tmp_path, capsys):
     assert main(["validate", str(path)]) == 2
     err = capsys.readouterr().err
     assert "plant.fmu" in err
-    assert "'motor_voltage' has causality 'output', the plant contract needs 'input'" in err
+    assert (
+        "ShiftController.fmu: motor_voltage: causality 'output', the contract needs 'input'" in err
+    )
 
 
 def test_cli_exit_codes(tmp_path, capsys):
