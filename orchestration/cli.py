@@ -5,6 +5,7 @@ camt validate SCENARIO           check a scenario (schema, files, ports) without
 camt compare A B [--rtol R]      compare two traces.csv signal by signal
 camt convergence SCENARIO        co-simulation at h, h/2, h/4 against a fine reference
 camt check-fmu FMU --role R      does a (third-party) FMU fit the plant/controller contract?
+camt export-ssp SCENARIO -o F    the system as an SSP 1.0 archive (XSD-checked)
 camt fmu-env [--format sh|env]   environment for non-Python FMI hosts (eval "$(camt fmu-env)")
 camt build-fmus [--out DIR]      build CamtPlant.fmu and ShiftController.fmu (= make fmus)
 """
@@ -138,6 +139,28 @@ def _check_fmu(args) -> int:
     return OK if report.ok else RUN_FAILED
 
 
+def _export_ssp(args) -> int:
+    from . import ssp
+    from .runner import check_ports, ensure_default_fmus
+    from .scenario import ScenarioError, load
+
+    try:
+        scenario = load(args.scenario)
+        ensure_default_fmus(scenario, quiet=True)
+        check_ports(scenario)
+    except ScenarioError as exc:
+        print(f"camt export-ssp: {exc}", file=sys.stderr)
+        return BAD_INPUT
+    out = ssp.export(scenario, args.output)
+    problems = ssp.validate(out)
+    for p in problems:
+        print(f"camt export-ssp: {p}", file=sys.stderr)
+    if scenario.shifts:
+        print("note: shift requests are timed events, which SSP 1.0 cannot express: not exported")
+    print(f"wrote {out} ({'valid' if not problems else 'INVALID'} against the SSP 1.0 XSD)")
+    return RUN_FAILED if problems else OK
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="camt", description="clutchless-AMT co-simulation")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -163,6 +186,9 @@ def main(argv: list[str] | None = None) -> int:
     chk.add_argument("fmu", type=Path)
     chk.add_argument("--role", choices=("plant", "controller"), required=True)
     chk.add_argument("--port-map", type=Path, default=None, help="YAML: contract name: FMU name")
+    exp = sub.add_parser("export-ssp", help="write the system as an SSP 1.0 archive")
+    exp.add_argument("scenario", type=Path)
+    exp.add_argument("-o", "--output", type=Path, required=True)
     env = sub.add_parser("fmu-env", help="print the environment non-Python FMI hosts need")
     env.add_argument("--format", choices=("sh", "env"), default="sh")
     build = sub.add_parser("build-fmus", help="build the FMUs and validate them with fmpy")
@@ -179,6 +205,8 @@ def main(argv: list[str] | None = None) -> int:
         return _convergence(args)
     if args.command == "check-fmu":
         return _check_fmu(args)
+    if args.command == "export-ssp":
+        return _export_ssp(args)
     if args.command == "fmu-env":
         from .fmu_env import fmu_environment, render
 
