@@ -103,9 +103,11 @@ def run(
         yp = plant.outputs
         demand, request = driver.torque_demand(t0), driver.gear_request(t0, yp)
         grade = driver.grade(t0, yp)
-        controller.initialize(
-            t0, scenario.stop_time, [yp[i] for i in _C_FROM_P] + [demand, request]
-        )
+        if scenario.initialization == "exchange":
+            initial_inputs = [yp[i] for i in _C_FROM_P] + [demand, request]
+        else:  # as Ecos and libcosim: no exchange before the first communication point
+            initial_inputs = None
+        controller.initialize(t0, scenario.stop_time, initial_inputs)
         yc = controller.outputs
         record(t0, yp, yc, (demand, request, grade))
         jacobi = scenario.coupling == "jacobi"

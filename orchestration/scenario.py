@@ -109,6 +109,9 @@ class Scenario:
     n_steps: int
     coupling: str
     order: tuple[str, str]
+    #: "exchange": the plant's outputs at t0 reach the controller during initialization;
+    #: "none": as Ecos and libcosim, the controller starts from its inputs' start values
+    initialization: str
     initial_gear: int
     initial_speed: float
     initial_torque: float | None
@@ -293,6 +296,7 @@ def load(path: str | Path) -> Scenario:
             f"({stop / step:.6g} steps)",
         )
     coupling = sim.string("coupling", "gauss-seidel", COUPLINGS)
+    initialization = sim.string("initialization", "exchange", ("exchange", "none"))
     order = sim.get("order", ["plant", "controller"])
     if order not in (["plant", "controller"], ["controller", "plant"]):
         raise ScenarioError(
@@ -359,6 +363,7 @@ def load(path: str | Path) -> Scenario:
         n_steps=n_steps,
         coupling=coupling,
         order=tuple(order),
+        initialization=initialization,
         initial_gear=gear,
         initial_speed=speed,
         initial_torque=torque,

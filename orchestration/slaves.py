@@ -100,7 +100,9 @@ class PythonController:
         self._inputs: ControllerInputs | None = None
         self.outputs: list = []
 
-    def initialize(self, start: float, stop: float, inputs: list) -> None:
+    def initialize(self, start: float, stop: float, inputs: list | None) -> None:
+        if inputs is None:  # the FMU's start values
+            inputs = [p.start for p in CONTROLLER_INPUTS]
         self._inputs = ControllerInputs(*inputs)
         self.outputs = list(initial_outputs(self._params, self._inputs))
 

@@ -1,0 +1,153 @@
+"""The same two FMUs under other co-simulation masters: Ecos (ecospy) and libcosim (libcosimpy).
+
+Both are Jacobi fixed-step masters without an initialization pass: they apply start values
+after the FMUs' initialization and transfer connected values only from the first
+communication point on, so the controller's outputs at t0 are computed from its inputs' start
+values (0 V for the first step). This project's master reproduces that with
+`simulation.initialization: none`; its default (`exchange`) hands the plant's initial
+outputs to the controller during initialization instead (the bumpless holding command from
+t0). The system is wired through each tool's own API with the
+connections of the coupling contract, the scenario's parameters as start values, its
+constant torque demand set before the start, and its timed shift requests applied by
+stepping to the request time and setting the controller's `gear_request` input. Outputs are
+read after every step, so the traces line up with this project's Jacobi traces row by row.
+
+These masters are optional dev dependencies; each function raises ImportError when its
+package is missing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .runner import ensure_default_fmus, plant_parameter_values
+from .scenario import Scenario
+from .ssp import CONNECTIONS
+
+#: signals read back from the plant after every step
+SIGNALS = ("vehicle_speed", "vehicle_acceleration", "vehicle_jerk", "motor_speed", "motor_current",
+           "sleeve_position")  # fmt: skip
+
+
+def _requests(scenario: Scenario) -> list[tuple[int, int]]:
+    """(step index at which the request is set, gear) of the timed shift requests."""
+    out = []
+    for s in scenario.shifts:
+        if s.at is None:
+            raise ValueError("only timed shift requests can be given to another master")
+        out.append((int(np.ceil(s.at / scenario.step - 1e-9)), s.gear))
+    return sorted(out)
+
+
+def _start_values(scenario: Scenario) -> dict[str, dict]:
+    """Start values per component: the scenario's parameters, the initial operating point and
+    the torque demand (the controller's input, held)."""
+    demand = scenario.torque_demand
+    controller = dict(scenario.controller.parameters)
+    controller["torque_demand"] = float(demand if isinstance(demand, float) else demand(0.0))
+    return {"plant": plant_parameter_values(scenario), "controller": controller}
+
+
+def _types(path) -> dict[str, str]:
+    from fmpy import read_model_description
+
+    return {v.name: v.type for v in read_model_description(str(path)).modelVariables}
+
+
+def run_ecos(scenario: Scenario) -> dict[str, np.ndarray]:
+    """The scenario under Ecos (in-process, ecospy); traces of SIGNALS after every step."""
+    from ecospy import EcosSimulation, EcosSimulationStructure
+
+    ensure_default_fmus(scenario, quiet=True)
+    components = {"plant": scenario.plant.fmu, "controller": scenario.controller.fmu}
+    with EcosSimulationStructure() as structure:
+        for name, path in components.items():
+            structure.add_model(name, str(path))
+        types = {name: _types(path) for name, path in components.items()}
+        for a, out, b, inp in CONNECTIONS:
+            connect = (
+                structure.make_int_connection
+                if types[a][out] == "Integer"
+                else structure.make_real_connection
+            )
+            connect(f"{a}::{out}", f"{b}::{inp}")
+        params = {}
+        for role, values in _start_values(scenario).items():
+            for key, value in values.items():
+                kind = types[role][key]
+                params[f"{role}::{key}"] = int(value) if kind == "Integer" else (
+                    bool(value) if kind == "Boolean" else float(value))  # fmt: skip
+        structure.add_parameter_set("scenario", params)
+        with EcosSimulation(structure=structure, step_size=scenario.step) as sim:
+            sim.init(parameter_set="scenario")
+
+            def request(gear: int) -> None:
+                sim.set_integer("controller::gear_request", gear)
+
+            return _stepping(scenario, sim.step, request, lambda n: sim.get_real(f"plant::{n}"))
+
+
+def run_libcosim(scenario: Scenario) -> dict[str, np.ndarray]:
+    """The scenario under libcosim (in-process, libcosimpy); traces of SIGNALS after every step."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimManipulator import CosimManipulator
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    ensure_default_fmus(scenario, quiet=True)
+    step_ns = round(scenario.step * 1e9)
+    execution = CosimExecution.from_step_size(step_size=step_ns)
+    slaves, refs = {}, {}
+    for name, component in (("plant", scenario.plant), ("controller", scenario.controller)):
+        slave = CosimLocalSlave(fmu_path=str(component.fmu), instance_name=name)
+        slaves[name] = execution.add_local_slave(local_slave=slave)
+        refs[name] = {
+            v.name.decode(): (v.reference, v.type) for v in execution.slave_variables(slaves[name])
+        }
+    for a, out, b, inp in CONNECTIONS:
+        src, dst = refs[a][out], refs[b][inp]
+        if src[1] == 1:  # integer
+            execution._CosimExecution__connect_int_variables(
+                execution._CosimExecution__ptr, slaves[a], src[0], slaves[b], dst[0]
+            )  # connect_integer_variables is misspelt in libcosimpy 0.0.6 (INTEROP.md)
+        else:
+            execution.connect_real_variables(slaves[a], src[0], slaves[b], dst[0])
+    types = {"plant": _types(scenario.plant.fmu), "controller": _types(scenario.controller.fmu)}
+    for role, values in _start_values(scenario).items():
+        for key, value in values.items():
+            kind = types[role][key]
+            ref = refs[role][key][0]
+            if kind == "Integer":
+                execution.integer_initial_value(slaves[role], ref, int(value))
+            elif kind == "Boolean":
+                execution.boolean_initial_value(slaves[role], ref, bool(value))
+            else:
+                execution.real_initial_value(slaves[role], ref, float(value))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer=observer)
+    manipulator = CosimManipulator.create_override()
+    execution.add_manipulator(manipulator=manipulator)
+    request_ref = refs["controller"]["gear_request"][0]
+
+    def step(n: int) -> None:
+        execution.step(step_count=n)
+
+    def request(gear: int) -> None:
+        manipulator.slave_integer_values(slaves["controller"], [request_ref], [gear])
+
+    def read(name: str) -> float:
+        return observer.last_real_values(slaves["plant"], [refs["plant"][name][0]])[0]
+
+    return _stepping(scenario, step, request, read)
+
+
+def _stepping(scenario: Scenario, step, request, read) -> dict[str, np.ndarray]:
+    requests = _requests(scenario)
+    traces = {name: np.empty(scenario.n_steps) for name in SIGNALS}
+    for k in range(scenario.n_steps):
+        while requests and requests[0][0] <= k:
+            request(requests.pop(0)[1])
+        step(1)
+        for name in SIGNALS:
+            traces[name][k] = read(name)
+    return traces
