@@ -161,6 +161,43 @@ def _export_ssp(args) -> int:
     return RUN_FAILED if problems else OK
 
 
+def _sweep(args) -> int:
+    from .scenario import ScenarioError
+    from .sweep import load_sweep, run_sweep
+
+    out = args.out
+    try:
+        sweep = load_sweep(args.sweep)
+        if args.timeout is not None and not args.timeout > 0:
+            raise ScenarioError(f"{args.sweep}: --timeout", "must be > 0")
+        if args.workers is not None and args.workers < 1:
+            raise ScenarioError(f"{args.sweep}: --workers", "must be >= 1")
+        out = out or Path("out") / "sweeps" / sweep.name
+        where = (f"scheduler {args.scheduler}" if args.scheduler
+                 else f"LocalCluster of {args.workers or 'cpu_count'} workers")  # fmt: skip
+        print(f"{sweep.name}: {len(sweep.points)} points ({sweep.method}), "
+              f"backend {args.backend}, {where}", file=sys.stderr)  # fmt: skip
+        outcome = run_sweep(
+            sweep, out, backend=args.backend, workers=args.workers, scheduler=args.scheduler,
+            resume=args.resume, timeout=args.timeout,
+            progress=args.progress or sys.stderr.isatty(), quiet=args.quiet,
+        )  # fmt: skip
+    except ScenarioError as exc:
+        print(f"camt sweep: {exc}", file=sys.stderr)
+        return BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"\ncamt sweep: interrupted; the finished points are in {out}/results.csv "
+              "(--resume continues)", file=sys.stderr)  # fmt: skip
+        return RUN_FAILED
+    o = outcome
+    skipped = f", {o.skipped} already done (--resume)" if o.skipped else ""
+    print(f"{sweep.name}: ran {o.ran} of {o.total} points{skipped} in {o.wall_s:.1f} s "
+          f"({o.points_per_s:.2f} points/s, {60 * o.points_per_s:.0f}/min, {o.workers} workers); "
+          f"{o.failed} failed")  # fmt: skip
+    print(f"wrote {out}/results.csv, pareto.png, pareto.csv, sensitivity.csv, summary.md")
+    return RUN_FAILED if o.failed else OK
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="camt", description="clutchless-AMT co-simulation")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -193,6 +230,16 @@ def main(argv: list[str] | None = None) -> int:
     env.add_argument("--format", choices=("sh", "env"), default="sh")
     build = sub.add_parser("build-fmus", help="build the FMUs and validate them with fmpy")
     build.add_argument("--out", type=Path, default=None)
+    swp = sub.add_parser("sweep", help="a design sweep: many co-simulations on Dask")
+    swp.add_argument("sweep", type=Path)
+    swp.add_argument("--out", type=Path, default=None, help="default out/sweeps/NAME")
+    swp.add_argument("--workers", type=int, default=None, help="LocalCluster size (default: cores)")
+    swp.add_argument("--scheduler", default=None, help="an existing cluster, tcp://host:port")
+    swp.add_argument("--resume", action="store_true", help="skip the points in results.csv")
+    swp.add_argument("--timeout", type=float, default=None, help="per point [s] (default: file)")
+    swp.add_argument("--backend", choices=("fmu", "monolithic"), default="fmu")
+    swp.add_argument("--progress", action="store_true", help="progress line also when not a TTY")
+    swp.add_argument("--quiet", action="store_true", help="no build message")
     args = parser.parse_args(argv)
 
     if args.command == "run":
@@ -207,6 +254,8 @@ def main(argv: list[str] | None = None) -> int:
         return _check_fmu(args)
     if args.command == "export-ssp":
         return _export_ssp(args)
+    if args.command == "sweep":
+        return _sweep(args)
     if args.command == "fmu-env":
         from .fmu_env import fmu_environment, render
 
