@@ -10,7 +10,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup demo test lint format bench fmus paper clean
+.PHONY: setup demo test lint format bench bench-sweep fmus paper clean
 
 setup: $(STAMP)
 
@@ -45,6 +45,9 @@ test: lint
 
 bench: $(STAMP)
 	$(PY) -m bench.run
+
+bench-sweep: $(STAMP)
+	$(PY) -m bench.bench_sweep
 
 fmus: $(STAMP)
 	$(PY) -m fmus.build
