@@ -17,6 +17,7 @@ SUITES = ("bench.bench_plant", "bench.bench_controller", "bench.bench_cosim")
 
 def main() -> None:
     rows = []
+    summary: dict = {}
     for name in SUITES:
         try:
             module = importlib.import_module(name)
@@ -27,7 +28,9 @@ def main() -> None:
             rows.append(row)
             label, value, unit = row
             print(f"{label}: {value:.2f} {unit}", flush=True)
+        summary.update(getattr(module, "SUMMARY", {}))
     results = {
+        **summary,
         "figures": {label: {"value": value, "unit": unit} for label, value, unit in rows},
         "machine": {
             "python": platform.python_version(),

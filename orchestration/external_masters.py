@@ -54,8 +54,12 @@ def _types(path) -> dict[str, str]:
     return {v.name: v.type for v in read_model_description(str(path)).modelVariables}
 
 
-def run_ecos(scenario: Scenario) -> dict[str, np.ndarray]:
-    """The scenario under Ecos (in-process, ecospy); traces of SIGNALS after every step."""
+def run_ecos(scenario: Scenario, record: bool = True) -> dict[str, np.ndarray]:
+    """The scenario under Ecos (in-process, ecospy); traces of SIGNALS after every step.
+
+    record=False steps between the shift requests in one call and reads nothing (for
+    timing); the result then holds only "stepping_s", the wall time of the stepping.
+    """
     from ecospy import EcosSimulation, EcosSimulationStructure
 
     ensure_default_fmus(scenario, quiet=True)
@@ -84,11 +88,13 @@ def run_ecos(scenario: Scenario) -> dict[str, np.ndarray]:
             def request(gear: int) -> None:
                 sim.set_integer("controller::gear_request", gear)
 
-            return _stepping(scenario, sim.step, request, lambda n: sim.get_real(f"plant::{n}"))
+            read = (lambda n: sim.get_real(f"plant::{n}")) if record else None
+            return _stepping(scenario, sim.step, request, read)
 
 
-def run_libcosim(scenario: Scenario) -> dict[str, np.ndarray]:
-    """The scenario under libcosim (in-process, libcosimpy); traces of SIGNALS after every step."""
+def run_libcosim(scenario: Scenario, record: bool = True) -> dict[str, np.ndarray]:
+    """The scenario under libcosim (in-process, libcosimpy); traces of SIGNALS after every
+    step (record=False: see :func:`run_ecos`)."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimManipulator import CosimManipulator
     from libcosimpy.CosimObserver import CosimObserver
@@ -138,11 +144,25 @@ def run_libcosim(scenario: Scenario) -> dict[str, np.ndarray]:
     def read(name: str) -> float:
         return observer.last_real_values(slaves["plant"], [refs["plant"][name][0]])[0]
 
-    return _stepping(scenario, step, request, read)
+    return _stepping(scenario, step, request, read if record else None)
 
 
 def _stepping(scenario: Scenario, step, request, read) -> dict[str, np.ndarray]:
+    """Step through the scenario, applying the shift requests; read SIGNALS after every step
+    (or, with read=None, step from request to request in one call and only time it)."""
+    import time
+
     requests = _requests(scenario)
+    t0 = time.perf_counter()
+    if read is None:
+        k = 0
+        for at, gear in [*requests, (scenario.n_steps, None)]:
+            if at > k:
+                step(min(at, scenario.n_steps) - k)
+                k = min(at, scenario.n_steps)
+            if gear is not None:
+                request(gear)
+        return {"stepping_s": np.array(time.perf_counter() - t0)}
     traces = {name: np.empty(scenario.n_steps) for name in SIGNALS}
     for k in range(scenario.n_steps):
         while requests and requests[0][0] <= k:
@@ -150,4 +170,5 @@ def _stepping(scenario: Scenario, step, request, read) -> dict[str, np.ndarray]:
         step(1)
         for name in SIGNALS:
             traces[name][k] = read(name)
+    traces["stepping_s"] = np.array(time.perf_counter() - t0)
     return traces
