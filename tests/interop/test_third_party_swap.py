@@ -67,3 +67,39 @@ def test_a_scenario_runs_it_against_the_projects_plant(third_party_fmu, tmp_path
     assert [(s["from_gear"], s["to_gear"]) for s in metrics["shifts"]] == [(1, 2)]
     manifest = json.loads((out / "run.json").read_text())
     assert manifest["fmus"]["controller"]["path"].endswith("OpenLoopShift.fmu")
+
+
+@pytest.fixture(scope="module")
+def rigid_plant_fmu(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("rigid")
+    script = str(HERE / "third_party" / "rigid_plant.py")
+    build = f"FmuBuilder.build_FMU({script!r}, dest={str(out)!r})"
+    subprocess.run([sys.executable, "-c", f"from pythonfmu.builder import FmuBuilder; {build}"],
+                   check=True, capture_output=True, cwd=out)  # fmt: skip
+    return out / "RigidPlant.fmu"
+
+
+def test_the_projects_controller_shifts_a_third_party_plant(rigid_plant_fmu, tmp_path, capsys):
+    report = check_fmu(rigid_plant_fmu, "plant")
+    assert report.ok, report.text()
+    scenario = tmp_path / "rigid.yaml"
+    scenario.write_text(
+        "name: rigid\n"
+        f"plant: {{fmu: {rigid_plant_fmu}}}\n"
+        "controller: {parameters: {t_D: 0.1}}\n"
+        "simulation: {step: 1.0e-4, stop_time: 1.2}\n"
+        "initial: {gear: 1, vehicle_speed: 10.0}\n"
+        "driver: {torque_demand: 150.0, shifts: [{at: 0.1, gear: 2}]}\n"
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(scenario), "--out", str(out), "--quiet"]) == 0, capsys.readouterr().err
+    t = read_trace(out / "traces.csv")
+    assert t["engaged_gear"][0] == 1 and t["engaged_gear"][-1] == 2
+    metrics = json.loads((out / "metrics.json").read_text())
+    (shift,) = metrics["shifts"]
+    assert (shift["from_gear"], shift["to_gear"], shift["completed"], shift["fault"]) == (
+        1,
+        2,
+        True,
+        False,
+    )
