@@ -200,12 +200,18 @@ class Fmus:
     fault: Path
     raising: Path
 
+    @property
+    def reference(self) -> Path:
+        """traces.csv of the fault-free run (build_fmus writes it)."""
+        return self.plant.parent / "reference" / "out" / "traces.csv"
+
     def controller(self, fault: Fault) -> Path:
         return self.raising if fault.fmu == "raising" else self.fault
 
 
 def build_fmus(out: Path) -> Fmus:
-    """CamtPlant.fmu (the project's builder, in a child process) and the two fault FMUs."""
+    """CamtPlant.fmu (the project's builder, in a child process), the two fault FMUs, and the
+    trace of a fault-free run (`camt run --no-isolate`): what the partial traces must match."""
     sys.path.insert(0, str(HERE))
     try:
         from fault_fmu.build import build_fault_fmu, build_raising_fmu
@@ -217,7 +223,18 @@ def build_fmus(out: Path) -> Fmus:
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
     if proc.returncode != 0:
         raise RuntimeError(f"building CamtPlant.fmu failed:\n{proc.stdout}{proc.stderr}")
-    return Fmus(out / "CamtPlant.fmu", build_fault_fmu(out), build_raising_fmu(out))
+    fmus = Fmus(out / "CamtPlant.fmu", build_fault_fmu(out), build_raising_fmu(out))
+    folder = fmus.reference.parent.parent
+    folder.mkdir()
+    scenario = write_scenario(fmus, NO_FAULT, folder)
+    camt = str(Path(sys.executable).with_name("camt"))
+    env = {k: v for k, v in os.environ.items() if not k.startswith("CAMT_FAULT")}
+    cmd = [camt, "run", str(scenario), "--out", str(fmus.reference.parent), "--quiet",
+           "--no-isolate"]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=folder, env=env)
+    if proc.returncode != 0:
+        raise RuntimeError(f"the fault-free reference run failed:\n{proc.stdout}{proc.stderr}")
+    return fmus
 
 
 def write_scenario(fmus: Fmus, fault: Fault, folder: Path) -> Path:
@@ -351,7 +368,9 @@ def _read_csv(path: Path) -> tuple[list[str], list[list[float]]]:
     return lines[0].split(","), rows
 
 
-def score_files(fault: Fault, out: Path, isolated: bool) -> Score:
+def score_files(fault: Fault, out: Path, isolated: bool, reference: Path | None = None) -> Score:
+    """traces.csv (its rows equal to the fault-free run's, up to the fault), metrics.json,
+    run.json with the error."""
     problems = []
     trace = out / "traces.csv"
     if not trace.is_file():
@@ -369,6 +388,11 @@ def score_files(fault: Fault, out: Path, isolated: bool) -> Score:
             problems.append(f"the trace ends at {last} s, before the fault at {fault.time} s")
         if last is not None and last > STOP - STEP / 2:
             problems.append("the trace runs to the stop time despite the fault")
+    if reference is not None and rows:
+        _names, expected = _read_csv(reference)
+        differ = next((r[0] for r, e in zip(rows, expected, strict=False) if r != e), None)
+        if differ is not None or len(rows) > len(expected):
+            problems.append(f"the rows differ from the fault-free run's from t = {differ} s on")
     if not (out / "metrics.json").is_file():
         problems.append("no metrics.json")
     try:
@@ -524,7 +548,8 @@ def run_trial(fault: Fault, mode: str, fmus: Fmus, work: Path) -> Trial:
         _run_cli(trial, scenario, out, env)
     else:
         _run_here(trial, scenario, out, env, tag)
-    trial.scores["partial_results"] = score_files(fault, out, isolated=mode in ("cli", "isolated"))
+    isolated = mode in ("cli", "isolated")
+    trial.scores["partial_results"] = score_files(fault, out, isolated, fmus.reference)
     trial.scores["no_call_after_fatal"] = score_calls(fault, calls)
     trial.seconds = time.perf_counter() - t0
     trial.scores = {k: trial.scores[k] for k in CRITERIA}

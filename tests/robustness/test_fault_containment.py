@@ -21,7 +21,6 @@ import pytest
 from faults import (
     BY_ID,
     CATALOGUE,
-    MODES,
     NO_FAULT,
     STOP,
     TAG,
@@ -44,8 +43,8 @@ pytestmark = pytest.mark.integration
 #: fault_table.py does.
 FULL = os.environ.get("CAMT_FAULT_PROFILE", "fast") == "full"
 FAST_ISOLATED = {f.id for f in CATALOGUE if f.severe} | {
-    "DoStep-Warning", "DoStep-Fatal", "SetReal-Fatal", "DoStep-Error-512MB", "Instantiate-NULL",
-    "NaN-output", "raise-do_step", "log-long-fatal",
+    "DoStep-Warning", "DoStep-Fatal", "DoStep-Error-512MB", "Instantiate-NULL", "raise-do_step",
+    "log-long-fatal",
 }  # fmt: skip
 FAST_CLI = {"DoStep-segfault"}
 FAST_CLI_NO_ISOLATE = {"log-printf"}
@@ -55,31 +54,8 @@ def _chosen(mode: str, fast: set[str]) -> list:
     return [f for f in CATALOGUE if mode in f.modes() and (FULL or f.id in fast)]
 
 
-#: faults known not to be contained, by (fault, mode): strict xfail, so that the fix turns the
-#: test red until the entry is removed. The cause and the fix are in the reason.
-_SET_REAL = (
-    "SlaveError.time is NaN: FmuSlave.set_inputs (orchestration/slaves.py) reports a failing "
-    "fmi2SetReal/fmi2SetInteger with math.nan as the time; keep the time of the last "
-    "communication point in the slave (set in initialize and step) and report it"
-)
-_TIGHT_MEMORY = (
-    "a plain fmi2Error is reported as FmuMemoryError: isolation._memory_failure calls any "
-    "SlaveError a memory failure once VmPeak came within max(128 MB, 10 %) of the limit, which "
-    "a normal run (~0.5 GB) does under a 512 MB limit; also require the address space to have "
-    "grown past the peak measured after initialization"
-)
-KNOWN_UNCONTAINED = {
-    (fault, mode): _SET_REAL for fault in ("SetReal-Error", "SetReal-Fatal") for mode in MODES
-} | {("DoStep-Error-512MB", mode): _TIGHT_MEMORY for mode in ("isolated", "cli")}
-
-
-def _cases(faults, mode: str) -> list:
-    cases = []
-    for f in faults:
-        reason = KNOWN_UNCONTAINED.get((f.id, mode))
-        marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
-        cases.append(pytest.param(f, id=f.id, marks=marks))
-    return cases
+def _cases(faults) -> list:
+    return [pytest.param(f, id=f.id) for f in faults]
 
 
 @pytest.fixture(scope="session")
@@ -99,7 +75,9 @@ def test_the_fault_fmus_fit_the_controller_contract(fault_fmus):
 def test_without_a_fault_the_fault_fmu_runs_to_the_end(fault_fmus, tmp_path):
     outcome = normal_run(fault_fmus, tmp_path, isolated=False)
     assert outcome.exit_code == 0, outcome.result.error
-    assert score_files(NO_FAULT, tmp_path / "out", isolated=False).ok
+    assert score_files(
+        NO_FAULT, tmp_path / "out", isolated=False, reference=fault_fmus.reference
+    ).ok
     assert abs(outcome.result.trace[-1, 0] - STOP) < 1e-9
 
 
@@ -155,6 +133,12 @@ def test_the_scoring_catches_what_is_not_contained(tmp_path):
     (tmp_path / "metrics.json").write_text("{}")
     (tmp_path / "run.json").write_text(json.dumps({"error": "x"}))
     assert "before the fault" in score_files(fault, tmp_path, isolated=False).detail
+    reference = tmp_path / "reference.csv"
+    reference.write_text("time,x\n0,1\n0.0001,2\n")
+    assert (
+        "differ from the fault-free run's from t = 0.0001"
+        in score_files(fault, tmp_path, isolated=False, reference=reference).detail
+    )
     assert score_leftovers(["pid 1"], []).ok is False
     assert score_leftovers([], ["tmpabc"]).ok is False
 
@@ -173,25 +157,25 @@ def test_the_leftover_detector_sees_a_stray_process_and_a_temporary_file(tmp_pat
     assert leftover_processes(tag, before, grace_s=0.2) == []
 
 
-@pytest.mark.parametrize("fault", _cases(_chosen("inprocess", set(BY_ID)), "inprocess"))
+@pytest.mark.parametrize("fault", _cases(_chosen("inprocess", set(BY_ID))))
 def test_in_process(fault, fault_fmus, tmp_path):
     trial = run_trial(fault, "inprocess", fault_fmus, tmp_path)
     assert trial.contained, trial.explain()
 
 
-@pytest.mark.parametrize("fault", _cases(_chosen("isolated", FAST_ISOLATED), "isolated"))
+@pytest.mark.parametrize("fault", _cases(_chosen("isolated", FAST_ISOLATED)))
 def test_isolated(fault, fault_fmus, tmp_path):
     trial = run_trial(fault, "isolated", fault_fmus, tmp_path)
     assert trial.contained, trial.explain()
 
 
-@pytest.mark.parametrize("fault", _cases(_chosen("cli", FAST_CLI), "cli"))
+@pytest.mark.parametrize("fault", _cases(_chosen("cli", FAST_CLI)))
 def test_camt_run(fault, fault_fmus, tmp_path):
     trial = run_trial(fault, "cli", fault_fmus, tmp_path)
     assert trial.contained, trial.explain()
 
 
-@pytest.mark.parametrize("fault", _cases([BY_ID[i] for i in FAST_CLI_NO_ISOLATE], "cli-no-isolate"))
+@pytest.mark.parametrize("fault", _cases(_chosen("cli-no-isolate", FAST_CLI_NO_ISOLATE)))
 def test_camt_run_no_isolate(fault, fault_fmus, tmp_path):
     trial = run_trial(fault, "cli-no-isolate", fault_fmus, tmp_path)
     assert trial.contained, trial.explain()
@@ -203,4 +187,4 @@ def test_after_the_faults_this_process_still_runs_scenarios(fault_fmus, tmp_path
         work = tmp_path / ("isolated" if isolated else "inprocess")
         outcome = normal_run(fault_fmus, work, isolated=isolated)
         assert outcome.exit_code == 0, outcome.result.error
-        assert score_files(NO_FAULT, work / "out", isolated=isolated).ok
+        assert score_files(NO_FAULT, work / "out", isolated, fault_fmus.reference).ok

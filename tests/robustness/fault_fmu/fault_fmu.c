@@ -9,7 +9,8 @@
  * stays loaded in the host between runs) serves every fault:
  *
  *   CAMT_FAULT="kind=K,call=fmi2DoStep,time=0.02[,status=S][,hang_s=30][,memory_mb=1024]"
- *     kind: status  return S (Warning|Discard|Error|Fatal) from `call`
+ *     kind: status  return S (Warning|Discard|Error|Fatal) from `call` (Warning: after doing
+ *                   the call's work, as the standard means it)
  *           null    fmi2Instantiate returns NULL
  *           nan|inf motor_voltage reads NaN / +inf from fmi2GetReal from `call` on
  *           hang    sleep in `call` (at most hang_s seconds, then return Error saying so)
@@ -60,6 +61,7 @@ typedef struct {
     int poisoned;
     int fatal;   /* returned fmi2Fatal: no further call is allowed */
     int errored; /* returned fmi2Error: only terminate/free/reset make sense */
+    fmi2Status pending; /* fmi2Warning injected: the call does its work, then returns it */
     char message[65536];
 } Instance;
 
@@ -135,6 +137,10 @@ static double now_s(void) {
 }
 
 static fmi2Status fail(Instance *c, fmi2Status status) {
+    if (status == fmi2Warning) { /* not a failure: the call completes and says so */
+        c->pending = fmi2Warning;
+        return fmi2OK;
+    }
     if (status == fmi2Fatal) c->fatal = 1;
     if (status == fmi2Error) c->errored = 1;
     return status;
@@ -218,6 +224,13 @@ static fmi2Status fault_at(Instance *c, const char *call, double t) {
         if (injected_ != fmi2OK) return injected_;                      \
     }
 
+/* The normal end of a call: OK, or the Warning injected into it. */
+static fmi2Status done(Instance *c) {
+    fmi2Status s = c->pending;
+    c->pending = fmi2OK;
+    return s;
+}
+
 static void compute_outputs(Instance *c) {
     double v = KE * c->r[VR_motor_speed];
     c->r[VR_motor_voltage] = v > V_DC ? V_DC : (v < -V_DC ? -V_DC : v);
@@ -236,7 +249,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean on, size_t n,
                                const fmi2String categories[]) {
     (void)on, (void)n, (void)categories;
     ENTER("fmi2SetDebugLogging", c->time);
-    return fmi2OK;
+    return done(c);
 }
 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
@@ -279,28 +292,28 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean tolDefined, fmi2R
     (void)tolDefined, (void)tol, (void)stopDefined, (void)stop;
     ENTER("fmi2SetupExperiment", start);
     c->time = start;
-    return fmi2OK;
+    return done(c);
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
     ENTER("fmi2EnterInitializationMode", c->time);
-    return fmi2OK;
+    return done(c);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     ENTER("fmi2ExitInitializationMode", c->time);
     compute_outputs(c);
-    return fmi2OK;
+    return done(c);
 }
 
 fmi2Status fmi2Terminate(fmi2Component comp) {
     ENTER("fmi2Terminate", c->time);
-    return fmi2OK;
+    return done(c);
 }
 
 fmi2Status fmi2Reset(fmi2Component comp) {
     ENTER("fmi2Reset", c->time);
-    return fmi2OK;
+    return done(c);
 }
 
 static int bad_refs(Instance *c, const fmi2ValueReference vr[], size_t n, char type) {
@@ -319,7 +332,7 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     if (bad_refs(c, vr, n, 'R')) return fail(c, fmi2Error);
     for (size_t k = 0; k < n; k++)
         value[k] = (c->poisoned && vr[k] == VR_motor_voltage) ? c->poison : c->r[vr[k]];
-    return fmi2OK;
+    return done(c);
 }
 
 fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
@@ -327,7 +340,7 @@ fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], siz
     ENTER("fmi2GetInteger", c->time);
     if (bad_refs(c, vr, n, 'I')) return fail(c, fmi2Error);
     for (size_t k = 0; k < n; k++) value[k] = c->i[vr[k]];
-    return fmi2OK;
+    return done(c);
 }
 
 fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
@@ -335,7 +348,7 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     ENTER("fmi2SetReal", c->time);
     if (bad_refs(c, vr, n, 'R')) return fail(c, fmi2Error);
     for (size_t k = 0; k < n; k++) c->r[vr[k]] = value[k];
-    return fmi2OK;
+    return done(c);
 }
 
 fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
@@ -343,7 +356,7 @@ fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], siz
     ENTER("fmi2SetInteger", c->time);
     if (bad_refs(c, vr, n, 'I')) return fail(c, fmi2Error);
     for (size_t k = 0; k < n; k++) c->i[vr[k]] = value[k];
-    return fmi2OK;
+    return done(c);
 }
 
 fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
@@ -355,14 +368,14 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     }
     compute_outputs(c);
     c->time = t + h;
-    return fmi2OK;
+    return done(c);
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
     ENTER("fmi2GetRealStatus", c->time);
     if (s != fmi2LastSuccessfulTime) return fmi2Discard;
     *value = c->time;
-    return fmi2OK;
+    return done(c);
 }
 
 /* Not supported by this FMU (the modelDescription says so): they fail cleanly. */
