@@ -1,6 +1,7 @@
 """`camt`: the project's command line. Exit codes: 0 ok, 1 run failed, 2 bad input.
 
 camt run SCENARIO [--out DIR] [--backend fmu|monolithic] [--quiet]
+         [--isolate|--no-isolate] [--timeout S] [--call-timeout S] [--memory-limit MB]
 camt validate SCENARIO           check a scenario (schema, files, ports) without running
 camt compare A B [--rtol R]      compare two traces.csv signal by signal
 camt convergence SCENARIO        co-simulation at h, h/2, h/4 against a fine reference
@@ -19,15 +20,49 @@ from pathlib import Path
 OK, RUN_FAILED, BAD_INPUT = 0, 1, 2
 
 
+def _isolation(args, scenario):
+    """(isolate?, Limits): --isolate/--no-isolate, else isolated when a limit is given or
+    the scenario names a third-party FMU. Raises ScenarioError for a contradiction."""
+    from .isolation import Limits
+    from .scenario import ScenarioError
+
+    given = {"--timeout": args.timeout, "--call-timeout": args.call_timeout,
+             "--memory-limit": args.memory_limit}  # fmt: skip
+    for flag, value in given.items():
+        if value is not None and not value > 0:
+            raise ScenarioError(f"{args.scenario}: {flag}", f"must be > 0, got {value:g}")
+    limited = [flag for flag, value in given.items() if value is not None]
+    if args.isolate is False and limited:
+        raise ScenarioError(
+            f"{args.scenario}: {limited[0]}", "a limit needs an isolated run; drop --no-isolate"
+        )
+    third_party = args.backend == "fmu" and not (
+        scenario.plant.default_fmu and scenario.controller.default_fmu
+    )
+    isolate = args.isolate if args.isolate is not None else bool(limited) or third_party
+    defaults = Limits()
+    limits = Limits(
+        wall_s=args.timeout,
+        call_s=defaults.call_s if args.call_timeout is None else args.call_timeout,
+        memory_mb=defaults.memory_mb if args.memory_limit is None else args.memory_limit,
+    )
+    return isolate, limits
+
+
 def _run(args) -> int:
+    from .isolation import IsolatedRunError, run_isolated
     from .metrics import table
     from .runner import run_scenario
     from .scenario import ScenarioError, load
 
     try:
         scenario = load(args.scenario)
+        isolate, limits = _isolation(args, scenario)
         out = args.out or Path("out") / scenario.name
-        outcome = run_scenario(scenario, out, backend=args.backend, quiet=args.quiet)
+        if isolate:
+            outcome = run_isolated(scenario, out, args.backend, args.quiet, limits=limits)
+        else:
+            outcome = run_scenario(scenario, out, backend=args.backend, quiet=args.quiet)
     except ScenarioError as exc:
         print(f"camt run: {exc}", file=sys.stderr)
         return BAD_INPUT
@@ -36,15 +71,17 @@ def _run(args) -> int:
         print(table(outcome.metrics))
     us = 1e6 * r.wall_s / max(r.steps_done, 1)
     steps = f"{r.steps_done}/{scenario.n_steps} steps of {scenario.step * 1e3:g} ms"
-    how = f"{args.backend}, {scenario.coupling}"
+    how = f"{args.backend}, {scenario.coupling}" + (", isolated" if isolate else "")
     print(f"{scenario.name}: {steps} ({how}) in {r.wall_s:.1f} s, {us:.1f} us/step")
     print(f"wrote {out}/traces.csv, metrics.json, speeds_accel_jerk.png, run.json")
     if r.error is not None:
-        print(f"camt run: the run failed: {r.error}", file=sys.stderr)
-        print(
-            f"camt run: the trace up to t = {r.trace[-1, 0]:.6g} s is in {out}/traces.csv",
-            file=sys.stderr,
-        )
+        kind = f" ({type(r.error).__name__})" if isinstance(r.error, IsolatedRunError) else ""
+        print(f"camt run: the run failed{kind}: {r.error}", file=sys.stderr)
+        if isinstance(r.error, IsolatedRunError):
+            print(f"camt run: the child process: {r.error.exit_status}", file=sys.stderr)
+        kept = (f"the trace up to t = {r.trace[-1, 0]:.6g} s" if len(r.trace)
+                else "no communication point was recorded; the (empty) trace")  # fmt: skip
+        print(f"camt run: {kept} is in {out}/traces.csv", file=sys.stderr)
         return RUN_FAILED
     for f in outcome.failures:
         print(f"camt run: expectation not met: {f}", file=sys.stderr)
@@ -206,6 +243,22 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--out", type=Path, default=None, help="output folder (default out/NAME)")
     run.add_argument("--backend", choices=("fmu", "monolithic"), default="fmu")
     run.add_argument("--quiet", action="store_true", help="no progress bar, no table")
+    run.add_argument(
+        "--isolate",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="run the co-simulation in a child process: an FMU crash, hang or memory blow-up "
+        "is a typed error (default: isolated for a third-party FMU or when a limit is given)",
+    )
+    run.add_argument("--timeout", type=float, default=None, help="wall-time limit [s] (isolated)")
+    run.add_argument(
+        "--call-timeout", type=float, default=None,
+        help="limit of a single FMI call [s] (isolated; default 30)",
+    )  # fmt: skip
+    run.add_argument(
+        "--memory-limit", type=float, default=None,
+        help="address-space limit of the child [MB] (isolated; default 4096)",
+    )  # fmt: skip
     val = sub.add_parser("validate", help="check a scenario without running it")
     val.add_argument("scenario", type=Path)
     cmp_ = sub.add_parser("compare", help="compare two traces.csv files")

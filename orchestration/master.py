@@ -75,14 +75,24 @@ def run(
     controller,
     progress: Callable[[int, int], None] | None = None,
     timed: bool = False,
+    rows: np.ndarray | None = None,
 ) -> RunResult:
     """Co-simulate `scenario` with the two slaves; never raises for a slave failure (the
-    result carries the error and the trace recorded up to it)."""
+    result carries the error and the trace recorded up to it).
+
+    `rows`: where to record, (n_steps + 1) × len(SIGNALS) float64 filled with NaN — an
+    isolated run passes memory that its parent can read after a crash. A row's time is
+    written last, so the recorded rows are exactly those with a time (:func:`recorded`).
+    """
     h, n, t0 = scenario.step, scenario.n_steps, 0.0
     # every communication point is kept (metrics need the full rate); the trace file is
     # written at the scenario's record interval
     driver = Driver(scenario, PLANT_OUT)
-    rows = np.full((n + 1, len(SIGNALS)), np.nan)
+    shape = (n + 1, len(SIGNALS))
+    if rows is None:
+        rows = np.full(shape, np.nan)
+    elif rows.shape != shape or rows.dtype != np.float64:
+        raise ValueError(f"rows: expected float64 {shape}, got {rows.dtype} {rows.shape}")
     n_rec = 0
     clock = time.perf_counter
     in_slaves = 0.0
@@ -92,10 +102,10 @@ def run(
 
     def record(t, yp, yc, ext):
         nonlocal n_rec
-        rows[n_rec, 0] = t
         rows[n_rec, 1 : 1 + len(yp)] = yp
         rows[n_rec, 1 + len(yp) : 1 + len(yp) + len(yc)] = yc
         rows[n_rec, -3:] = ext
+        rows[n_rec, 0] = t  # last: a row with a time is complete
         n_rec += 1
 
     try:
@@ -182,3 +192,9 @@ def run(
         plant_events=list(getattr(plant, "events", []) or []),
         controller_events=list(getattr(controller, "events", []) or []),
     )
+
+
+def recorded(rows: np.ndarray) -> int:
+    """How many rows of a `rows` buffer were recorded (the leading rows with a time)."""
+    missing = np.flatnonzero(np.isnan(rows[:, 0]))
+    return int(missing[0]) if missing.size else len(rows)

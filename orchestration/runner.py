@@ -15,6 +15,7 @@ import platform
 import sys
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,7 +24,7 @@ import numpy as np
 from . import master
 from .metrics import shift_metrics
 from .scenario import DEFAULT_FMUS, MAX_OMEGA_C_H, Scenario, ScenarioError
-from .slaves import FmuSlave, PythonController, PythonPlant
+from .slaves import FmuSlave, PythonController, PythonPlant, SlaveError
 
 VERSION = "0.1.0"
 
@@ -137,8 +138,13 @@ def make_slaves(scenario: Scenario, backend: str):
         )
     plant = FmuSlave(scenario.plant.fmu, "plant", plant_parameter_values(scenario),
                      scenario.plant.port_map, "plant")  # fmt: skip
-    controller = FmuSlave(scenario.controller.fmu, "controller", scenario.controller.parameters,
-                          scenario.controller.port_map, "controller")  # fmt: skip
+    try:
+        controller = FmuSlave(scenario.controller.fmu, "controller",
+                              scenario.controller.parameters, scenario.controller.port_map,
+                              "controller")  # fmt: skip
+    except BaseException:
+        plant.terminate()  # the plant instance is not left behind
+        raise
     return plant, controller
 
 
@@ -199,12 +205,9 @@ def read_trace(path: Path) -> dict[str, np.ndarray]:
     return {n: data[:, k] for k, n in enumerate(names)}
 
 
-def run_scenario(
-    scenario: Scenario, out_dir: Path, backend: str = "fmu", quiet: bool = False, plot: bool = True
-) -> Outcome:
-    """Run, write every output, return the outcome (exit code 0 ok, 1 run failed)."""
-    from plant.ports import parameters_from_ports
-
+def prepare(scenario: Scenario, backend: str, quiet: bool) -> None:
+    """Everything checked before a run: signals, sample rate (a warning), the default FMUs
+    built and current, ports. Raises ScenarioError; loads no FMU."""
     check_signals(scenario)
     warning = check_sample_rate(scenario)
     if warning and not quiet:
@@ -212,19 +215,66 @@ def run_scenario(
     if backend == "fmu":
         ensure_default_fmus(scenario, quiet)
         check_ports(scenario)
-    out_dir.mkdir(parents=True, exist_ok=True)
+
+
+def simulate(
+    scenario: Scenario,
+    backend: str,
+    quiet: bool = True,
+    rows: np.ndarray | None = None,
+    on_slaves: Callable[[], None] | None = None,
+) -> master.RunResult:
+    """Make the slaves and run the master; a slave that fails already while being created
+    (e.g. fmi2Instantiate) is a RunResult with that error and no rows, like any failure.
+    `rows`: see master.run; `on_slaves`: called once the slaves exist (the isolated child
+    measures its address space there)."""
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the sample-rate warning was reported above
-        plant, controller = make_slaves(scenario, backend)
-        result = master.run(scenario, plant, controller, progress=Progress(not quiet))
+        warnings.simplefilter("ignore")  # the sample-rate warning was reported by prepare()
+        try:
+            plant, controller = make_slaves(scenario, backend)
+        except SlaveError as exc:
+            empty = np.empty((0, len(master.SIGNALS)))
+            return master.RunResult(empty, 0, 0.0, 0.0, error=exc)
+        if on_slaves is not None:
+            on_slaves()
+        return master.run(scenario, plant, controller, progress=Progress(not quiet), rows=rows)
+
+
+def run_scenario(
+    scenario: Scenario, out_dir: Path, backend: str = "fmu", quiet: bool = False, plot: bool = True
+) -> Outcome:
+    """Run, write every output, return the outcome (exit code 0 ok, 1 run failed)."""
+    prepare(scenario, backend, quiet)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    result = simulate(scenario, backend, quiet)
+    return write_outputs(scenario, out_dir, backend, result, plot)
+
+
+def write_outputs(
+    scenario: Scenario,
+    out_dir: Path,
+    backend: str,
+    result: master.RunResult,
+    plot: bool = True,
+    manifest_extra: dict | None = None,
+) -> Outcome:
+    """traces.csv, metrics.json, the plot and run.json for a finished or failed run (the
+    in-process run and the parent of an isolated one write the same files)."""
+    from plant.ports import parameters_from_ports
+
+    out_dir.mkdir(parents=True, exist_ok=True)
     write_trace(out_dir / "traces.csv", result.trace[:: scenario.record_every], scenario.signals)
     columns = {n: result.trace[:, k] for k, n in enumerate(master.SIGNALS)}
     plant_params = parameters_from_ports(plant_parameter_values(scenario))
-    metrics = (
-        shift_metrics(columns, plant_params)
-        if len(result.trace) > 1
-        else {"shifts": [], "summary": {}}
-    )
+    failed = result.error is not None
+    metrics: dict = {"shifts": [], "summary": {}}
+    try:
+        if len(result.trace) > 1:
+            metrics = shift_metrics(columns, plant_params)
+    except Exception as exc:  # a failed run's partial trace: best effort, the error comes first
+        if not failed:
+            raise
+        metrics["not_computed"] = f"{type(exc).__name__}: {exc}"
     failures = check_expectations(scenario, metrics)
     metrics["expectations_failed"] = failures
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
@@ -232,7 +282,11 @@ def run_scenario(
         from .plots import speeds_accel_jerk
 
         title = f"{scenario.name}: {scenario.coupling}, h = {scenario.step * 1e3:g} ms ({backend})"
-        speeds_accel_jerk(columns, plant_params, out_dir / "speeds_accel_jerk.png", title)
+        try:
+            speeds_accel_jerk(columns, plant_params, out_dir / "speeds_accel_jerk.png", title)
+        except Exception:
+            if not failed:
+                raise
     manifest = {
         "scenario": str(scenario.path),
         "scenario_sha256": scenario.sha256,
@@ -246,6 +300,7 @@ def run_scenario(
         "wall_s": result.wall_s,
         "us_per_step": 1e6 * result.wall_s / max(result.steps_done, 1),
         "error": None if result.error is None else str(result.error),
+        **(manifest_extra or {}),
         "versions": {
             "camt-cosim": VERSION,
             "python": platform.python_version(),

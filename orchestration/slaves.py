@@ -40,12 +40,16 @@ class SlaveError(RuntimeError):
 
     def __init__(self, name: str, call: str, time: float, status: str, detail: str, log=()):
         self.name, self.call, self.time, self.status = name, call, time, status
+        self.detail = detail
         self.log = list(log)
         tail = "".join(f"\n    [{m}]" for m in self.log[-8:])
         super().__init__(
             f"{name}: {call} at t = {time:.6g} s returned {status}: {detail}"
             + (f"\n  FMU log:{tail}" if tail else "")
         )
+
+    def __reduce__(self):  # pickled by the isolated child (orchestration.isolation)
+        return SlaveError, (self.name, self.call, self.time, self.status, self.detail, self.log)
 
 
 # ---------------------------------------------------------------------- Python backend
@@ -125,6 +129,86 @@ class PythonController:
 
 # ---------------------------------------------------------------------- FMU backend
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+
+#: the calls an FmuSlave makes into an FMU binary, by heartbeat code (0: none)
+FMI_CALLS = (
+    None, "dlopen", "fmi2Instantiate", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
+    "fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean", "fmi2ExitInitializationMode",
+    "fmi2GetReal", "fmi2GetInteger", "fmi2DoStep", "fmi2Terminate", "fmi2FreeInstance",
+)  # fmt: skip
+_CALL = {name: k for k, name in enumerate(FMI_CALLS) if name}
+
+
+class Heartbeat:
+    """Which FMU is in which call at what simulation time, for a watchdog in another process.
+
+    FmuSlave stores the call's code before every call into the binary and its simulation
+    time once per step: float64 stores into a buffer (~20 ns each, no clock read). In an
+    isolated run (orchestration.isolation) the buffer is a file mapped by both processes, so
+    the record outlives a crash and the parent sees a call that does not return; elsewhere it
+    is private memory that nobody reads.
+
+    Layout: float64 slot 0 = the call in progress or last made, as FMU slot · 64 + index in
+    FMI_CALLS (0: none yet, or the instance was freed); slot 1 + k = the simulation time of
+    FMU k (NaN before its initialization); then MAX_FMUS instance names of NAME_BYTES bytes.
+    """
+
+    MAX_FMUS = 8
+    NAME_BYTES = 64
+    _FLOATS = 1 + MAX_FMUS
+    SIZE = 8 * _FLOATS + MAX_FMUS * NAME_BYTES
+
+    def __init__(self, buffer=None) -> None:
+        self._private = buffer is None
+        self._attach(bytearray(self.SIZE) if buffer is None else buffer)
+
+    def _attach(self, buffer) -> None:
+        self.buffer = buffer
+        view = memoryview(buffer)
+        self.slots = view[: 8 * self._FLOATS].cast("d")
+        self._names = view[8 * self._FLOATS : self.SIZE]
+        self._next = 0
+
+    def register(self, name: str) -> int:
+        """A slot for one FMU instance (which keeps `slots` as it is now). A private record
+        that is full starts a fresh buffer, so that every instance keeps a time of its own; a
+        shared one reuses slots (a watched process makes one co-simulation's instances)."""
+        if self._next >= self.MAX_FMUS and self._private:
+            self._attach(bytearray(self.SIZE))
+        slot = self._next % self.MAX_FMUS
+        self._next += 1
+        raw = name.encode("utf-8", "replace")[: self.NAME_BYTES]
+        n = self.NAME_BYTES
+        self._names[slot * n : (slot + 1) * n] = raw.ljust(n, b"\0")
+        self.slots[1 + slot] = math.nan
+        return slot
+
+    def snapshot(self) -> bytes:
+        """The whole record: a watchdog sees progress when it changes."""
+        return self.slots.tobytes()
+
+    def read(self) -> tuple[str | None, str | None, float | None]:
+        """(FMU instance name, call, simulation time) of the call in progress or last made;
+        (None, None, None) when no FMU call is under way."""
+        code = int(self.slots[0])
+        if code <= 0:
+            return None, None, None
+        slot, call = divmod(code, 64)
+        if slot >= self.MAX_FMUS:
+            return None, None, None
+        n = self.NAME_BYTES
+        name = bytes(self._names[slot * n : (slot + 1) * n]).rstrip(b"\0").decode(errors="replace")
+        t = self.slots[1 + slot]
+        fmi = FMI_CALLS[call] if call < len(FMI_CALLS) else f"call {call}"
+        return name or None, fmi, None if math.isnan(t) else t
+
+
+#: the heartbeat every FmuSlave created from now on writes to (orchestration.isolation
+#: replaces it in the child before any slave is made)
+HEARTBEAT = Heartbeat()
+#: called with (instance name, log line) for every FMU log message, if set (the isolated child
+#: appends them to a file, so that the log survives a crash)
+LOG_SINK = None
 
 
 _EXTRACTED: dict[tuple, str] = {}
@@ -217,21 +301,32 @@ class FmuSlave:
         self.log: list[str] = []
         self.events: list = []
         self._dead = False  # after Fatal: no further call
+        self._slot = HEARTBEAT.register(name)
+        self._hb = HEARTBEAT.slots  # after register: a full private record starts a new one
+        self._code0 = 64.0 * self._slot
         self._unzipdir = _extracted(path, extract)
         self._variables = {v.name: v for v in self.md.modelVariables}
         inputs, outputs = ROLES[role]
         rename = lambda n: port_map.get(n, n)  # noqa: E731
         self._in = self._batches([rename(p.name) for p in inputs])
         self._out = self._batches([rename(p.name) for p in outputs])
+        self._out_names = [
+            p.name if rename(p.name) == p.name else f"{p.name} ({rename(p.name)})" for p in outputs
+        ]
         self._n_out = len(outputs)
         self._parameters = {port_map.get(k, k): v for k, v in parameters.items()}
 
         def logger(_env, _instance, status, category, message):
-            self.log.append(f"{_STATUS.get(status, status)} {message.decode(errors='replace')}")
+            line = f"{_STATUS.get(status, status)} {message.decode(errors='replace')}"
+            self.log.append(line)
+            sink = LOG_SINK
+            if sink is not None:
+                sink(name, line)
 
         self._logger = fmi2CallbackLoggerTYPE(logger)  # keep a reference: C holds a pointer
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = self._logger
+        self._beat("dlopen")  # loading the binary runs its static constructors
         self._fmu = FMU2Slave(
             guid=self.md.guid,
             unzipDirectory=self._unzipdir,
@@ -239,7 +334,10 @@ class FmuSlave:
             instanceName=name,
         )
         self._call(
-            "instantiate", 0.0, lambda: self._fmu.instantiate(callbacks=callbacks, loggingOn=True)
+            "instantiate",
+            0.0,
+            lambda: self._fmu.instantiate(callbacks=callbacks, loggingOn=True),
+            "fmi2Instantiate",
         )
         self.outputs: list = [0.0] * self._n_out
         self._bind_hot_path()
@@ -274,36 +372,52 @@ class FmuSlave:
         vr_out_r, buf_out_r, n_out_r = self._out_real
         vr_out_i, buf_out_i, n_out_i = self._out_int
         outputs = self.outputs
+        # the heartbeat (see Heartbeat): the call's code before each call, the time per step
+        hb, code0, t_slot = self._hb, self._code0, 1 + self._slot
+        c_set_real, c_set_int = code0 + _CALL["fmi2SetReal"], code0 + _CALL["fmi2SetInteger"]
+        c_do_step, c_get_real = code0 + _CALL["fmi2DoStep"], code0 + _CALL["fmi2GetReal"]
+        c_get_int = code0 + _CALL["fmi2GetInteger"]
+        isfinite = math.isfinite
 
         last_ints: list = [None]
 
         def set_inputs(values) -> int:
             buf_in_r[:n_in_r] = [values[k] for k in in_r_pos]  # one C-level copy
+            hb[0] = c_set_real
             status = set_real(comp, vr_in_r, n_in_r, buf_in_r) if n_in_r else 0
             if n_in_i:
                 ints = [int(values[k]) for k in in_i_pos]
                 if ints != last_ints[0]:  # gears and requests rarely change: set on change
                     for j, v in enumerate(ints):
                         buf_in_i[j] = v
+                    hb[0] = c_set_int
                     status = max(status, set_int(comp, vr_in_i, n_in_i, buf_in_i))
                     last_ints[0] = ints
             return status
 
         def step_and_read(t: float, h: float) -> tuple[int, str]:
+            """0 on success, a failing FMI status and the call, or -1: a non-finite output."""
+            hb[0] = c_do_step
             status = do_step(comp, t, h, 1)
             if status > 1:
                 return status, "doStep"
+            hb[0] = c_get_real
             status = get_real(comp, vr_out_r, n_out_r, buf_out_r)
             if status > 1:
                 return status, "getReal"
-            for k, v in zip(out_r_pos, buf_out_r[:n_out_r], strict=True):  # one C-level copy
+            reals = buf_out_r[:n_out_r]  # one C-level copy
+            for k, v in zip(out_r_pos, reals, strict=True):
                 outputs[k] = v
             if n_out_i:
+                hb[0] = c_get_int
                 status = get_int(comp, vr_out_i, n_out_i, buf_out_i)
                 if status > 1:
                     return status, "getInteger"
                 for k, v in zip(out_i_pos, buf_out_i[:n_out_i], strict=True):
                     outputs[k] = v
+            hb[t_slot] = t + h
+            if not isfinite(sum(reals)):  # one check per step; which one only if it fails
+                return -1, "fmi2DoStep"
             return 0, ""
 
         self._set_inputs_raw, self._step_and_read = set_inputs, step_and_read
@@ -317,13 +431,31 @@ class FmuSlave:
             batch.positions.append(k)
         return reals, ints
 
-    def _call(self, call: str, t: float, fn):
+    def _beat(self, fmi_call: str) -> None:
+        self._hb[0] = self._code0 + _CALL[fmi_call]
+
+    def _call(self, call: str, t: float, fn, fmi_call: str | None = None):
         if self._dead:
             raise SlaveError(self.name, call, t, "refused", "the instance returned Fatal before")
+        if fmi_call is not None:
+            self._beat(fmi_call)
         try:
             return fn()
         except Exception as exc:
             self._fail(call, t, exc)
+
+    def _check_finite(self, call: str, t: float) -> None:
+        """A non-finite Real output is a failure of the FMU (it would poison the other slave's
+        inputs silently): SlaveError naming the port(s). Only the Reals can be NaN or inf."""
+        reals, _ = self._out
+        bad = [
+            f"{self._out_names[k]} = {self.outputs[k]!r}"
+            for k in reals.positions
+            if not math.isfinite(self.outputs[k])
+        ]
+        if bad:  # else the sum overflowed: every value is finite
+            detail = f"{', '.join(bad)} (read by fmi2GetReal)"
+            raise SlaveError(self.name, call, t, "a non-finite output", detail, self.log)
 
     def _fail(self, call: str, t: float, exc: Exception):
         status_code = getattr(exc, "status", None)
@@ -343,40 +475,56 @@ class FmuSlave:
                  if self._variables[k].type == "Boolean"]  # fmt: skip
         fmu = self._fmu
         if reals:
+            self._beat("fmi2SetReal")
             fmu.setReal([r for r, _ in reals], [v for _, v in reals])
         if ints:
+            self._beat("fmi2SetInteger")
             fmu.setInteger([r for r, _ in ints], [v for _, v in ints])
         if bools:
+            self._beat("fmi2SetBoolean")
             fmu.setBoolean([r for r, _ in bools], [v for _, v in bools])
 
     def initialize(self, start: float, stop: float, inputs: list | None) -> None:
         fmu = self._fmu
+        self._hb[1 + self._slot] = start
         self._call(
-            "setupExperiment", start, lambda: fmu.setupExperiment(startTime=start, stopTime=stop)
+            "setupExperiment",
+            start,
+            lambda: fmu.setupExperiment(startTime=start, stopTime=stop),
+            "fmi2SetupExperiment",
         )
-        self._call("enterInitializationMode", start, fmu.enterInitializationMode)
+        self._call(
+            "enterInitializationMode", start, fmu.enterInitializationMode,
+            "fmi2EnterInitializationMode",
+        )  # fmt: skip
         self._call("setParameters", start, self._set_parameters)
         if inputs is not None:
             self._call("setInputs", start, lambda: self.set_inputs(inputs))
-        self._call("exitInitializationMode", start, fmu.exitInitializationMode)
+        self._call(
+            "exitInitializationMode", start, fmu.exitInitializationMode,
+            "fmi2ExitInitializationMode",
+        )  # fmt: skip
         self._call("getOutputs", start, self._read)
         if self.log and any(m.startswith(("Error", "Fatal")) for m in self.log):
             raise SlaveError(
                 self.name, "exitInitializationMode", start, "Error", "see the log", self.log
             )
+        self._check_finite("fmi2GetReal", start)
 
     def set_inputs(self, values: list) -> None:
         status = self._set_inputs_raw(values)
-        if status > 1:
-            self._fail("setReal/setInteger", math.nan, _StatusError(status))
+        if status > 1:  # at the last communication point (the heartbeat's time of this FMU)
+            self._fail("setReal/setInteger", self._hb[1 + self._slot], _StatusError(status))
 
     def _read(self) -> None:
         reals, ints = self._out
         fmu = self._fmu
         out = self.outputs
+        self._beat("fmi2GetReal")
         for k, v in zip(reals.positions, fmu.getReal(reals.refs), strict=True):
             out[k] = v
         if ints.refs:
+            self._beat("fmi2GetInteger")
             for k, v in zip(ints.positions, fmu.getInteger(ints.refs), strict=True):
                 out[k] = v
 
@@ -384,13 +532,18 @@ class FmuSlave:
         if self._dead:
             raise SlaveError(self.name, "doStep", t, "refused", "the instance returned Fatal")
         status, call = self._step_and_read(t, h)
-        if status:
+        if status > 0:
             self._fail(call, t, _StatusError(status))
+        elif status < 0:
+            self._check_finite(call, t)
 
     def terminate(self) -> None:
         if self._dead:
             return
+        self._beat("fmi2Terminate")
         with contextlib.suppress(Exception):  # after Error, terminate may be refused
             self._fmu.terminate()
+        self._beat("fmi2FreeInstance")
         with contextlib.suppress(Exception):
             self._fmu.freeInstance()
+        self._hb[0] = 0.0  # no call of this instance under way any more

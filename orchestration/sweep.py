@@ -460,27 +460,6 @@ class _Deadline:
 
 #: FMU files delivered to this worker by FmuFiles: sha256 → local path
 _WORKER_FMUS: dict[str, str] = {}
-_EXIT_HOOK = [False]
-
-
-def _install_worker_exit() -> None:
-    """In a worker *process* that loaded FMUs: exit without the interpreter's teardown.
-
-    pythonfmu binaries can corrupt the heap while an interpreter finalizes
-    (orchestration.slaves.exit_process). A Dask worker process started by a nanny ends
-    with a normal interpreter exit; an atexit hook registered after the FMUs were loaded runs
-    before that teardown and leaves with os._exit. Only in a child process: a worker inside
-    the client's own process (or a test calling run_point directly) keeps its exit path.
-    """
-    import atexit
-    import multiprocessing
-
-    if _EXIT_HOOK[0] or multiprocessing.parent_process() is None:
-        return
-    from .slaves import exit_process
-
-    atexit.register(exit_process, 0)
-    _EXIT_HOOK[0] = True
 
 
 def _local_fmus(scenario: Scenario, fmu_sha: dict[str, str]) -> Scenario:
@@ -512,12 +491,17 @@ def run_point(
     fmu_sha: dict[str, str] | None = None,
 ) -> dict:
     """One sweep point, start to metrics; never raises for a failure of the point (the row
-    says what failed). Runs on a Dask worker, or in-process."""
+    says what failed). Runs on a Dask worker, or in-process.
+
+    With the FMUs, the co-simulation runs in a child process (orchestration.isolation): a
+    point whose FMU crashes, hangs or blows up its memory is a failed (or timed-out) row, and
+    the worker, which never loads an FMU itself, goes on with the next point."""
     import warnings
 
     from plant.ports import parameters_from_ports
 
     from . import master
+    from .isolation import FmuHangError, Limits, simulate_isolated
     from .metrics import shift_metrics
     from .runner import make_slaves, plant_parameter_values
 
@@ -527,15 +511,15 @@ def run_point(
         scenario = apply(base, values)
         if backend == "fmu":
             scenario = _local_fmus(scenario, fmu_sha or {})
-        deadline = _Deadline(timeout)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            plant, controller = make_slaves(scenario, backend)
-            if backend == "fmu":
-                _install_worker_exit()
-            result = master.run(scenario, plant, controller, progress=deadline)
-        if isinstance(result.error, PointTimeoutError):
-            row.update(status="timeout", error=str(result.error))
+            result = simulate_isolated(scenario, "fmu", Limits(wall_s=timeout))
+        else:
+            deadline = _Deadline(timeout)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                plant, controller = make_slaves(scenario, backend)
+                result = master.run(scenario, plant, controller, progress=deadline)
+        if isinstance(result.error, PointTimeoutError | FmuHangError):
+            row.update(status="timeout", error=_one_line(result.error))
         elif result.error is not None:
             row.update(status="failed", error=_one_line(result.error))
         else:
