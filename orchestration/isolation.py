@@ -28,6 +28,10 @@ normal run's address space peaks at ~0.5 GB (numpy, scipy, fmpy, two pythonfmu F
 default limit is 4096 MB. A run that fails with a MemoryError, or after its address space
 came within max(128 MB, 10 %) of the limit *and* grew since the FMUs were loaded by at least
 min(64 MB, half the room that was left) — a normal run grows by ~30 MB —, is an FmuMemoryError.
+
+Cost: ~0.6–1 s per run (the child's interpreter start and imports, ~80 %, then loading the
+FMUs afresh); per step ~0.3 µs for the heartbeat. A parent that is itself SIGKILLed leaves
+its job folder (camt-isolated-*) in the temporary folder; its child is killed regardless.
 """
 
 from __future__ import annotations
