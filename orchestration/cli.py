@@ -7,6 +7,7 @@ camt compare A B [--rtol R]      compare two traces.csv signal by signal
 camt convergence SCENARIO        co-simulation at h, h/2, h/4 against a fine reference
 camt check-fmu FMU --role R      does a (third-party) FMU fit the plant/controller contract?
 camt export-ssp SCENARIO -o F    the system as an SSP 1.0 archive (XSD-checked)
+camt export-fmu SCENARIO -o F    the system as one co-simulation FMU (fmpy container FMU)
 camt fmu-env [--format sh|env]   environment for non-Python FMI hosts (eval "$(camt fmu-env)")
 camt build-fmus [--out DIR]      build CamtPlant.fmu and ShiftController.fmu (= make fmus)
 """
@@ -198,6 +199,32 @@ def _export_ssp(args) -> int:
     return RUN_FAILED if problems else OK
 
 
+def _export_fmu(args) -> int:
+    from fmpy.validation import validate_fmu
+
+    from .container import export_system_fmu
+    from .runner import check_ports, ensure_default_fmus
+    from .scenario import ScenarioError, load
+
+    try:
+        scenario = load(args.scenario)
+        ensure_default_fmus(scenario, quiet=True)
+        check_ports(scenario)
+        out = export_system_fmu(scenario, args.output)
+    except ScenarioError as exc:
+        print(f"camt export-fmu: {exc}", file=sys.stderr)
+        return BAD_INPUT
+    problems = validate_fmu(str(out))
+    for p in problems:
+        print(f"camt export-fmu: {p}", file=sys.stderr)
+    print(
+        "note: the driver inputs (torque_demand, gear_request, road_grade) are inputs of the "
+        "FMU; their start values are the scenario's values at t = 0"
+    )
+    print(f"wrote {out} ({'valid' if not problems else 'INVALID'} by fmpy's validation)")
+    return RUN_FAILED if problems else OK
+
+
 def _sweep(args) -> int:
     from .scenario import ScenarioError
     from .sweep import load_sweep, run_sweep
@@ -279,6 +306,9 @@ def main(argv: list[str] | None = None) -> int:
     exp = sub.add_parser("export-ssp", help="write the system as an SSP 1.0 archive")
     exp.add_argument("scenario", type=Path)
     exp.add_argument("-o", "--output", type=Path, required=True)
+    efmu = sub.add_parser("export-fmu", help="write the system as one co-simulation FMU")
+    efmu.add_argument("scenario", type=Path)
+    efmu.add_argument("-o", "--output", type=Path, required=True)
     env = sub.add_parser("fmu-env", help="print the environment non-Python FMI hosts need")
     env.add_argument("--format", choices=("sh", "env"), default="sh")
     build = sub.add_parser("build-fmus", help="build the FMUs and validate them with fmpy")
@@ -307,6 +337,8 @@ def main(argv: list[str] | None = None) -> int:
         return _check_fmu(args)
     if args.command == "export-ssp":
         return _export_ssp(args)
+    if args.command == "export-fmu":
+        return _export_fmu(args)
     if args.command == "sweep":
         return _sweep(args)
     if args.command == "fmu-env":
