@@ -10,7 +10,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup demo test lint format bench bench-sweep fmus paper clean
+.PHONY: setup demo test lint format bench bench-sweep fmus paper fuzz clean
 
 setup: $(STAMP)
 
@@ -42,6 +42,12 @@ format: $(STAMP)
 
 test: lint
 	$(PY) -m pytest
+
+# The long fuzz campaign: every hypothesis test under tests/robustness on the "long" profile
+# (5000 cases per test instead of the fast profile's 60 in make test); each fuzz module
+# prints how many cases it ran.
+fuzz: $(STAMP)
+	CAMT_HYPOTHESIS_PROFILE=long $(PY) -m pytest tests/robustness -q
 
 bench: $(STAMP)
 	$(PY) -m bench.run

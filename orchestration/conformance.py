@@ -4,13 +4,18 @@ Reads only the modelDescription (nothing is loaded or run) and reports, against 
 declaration of the role (src/plant/ports.py, src/controller/ports.py), after an optional
 port map (contract name → the FMU's own name):
 
-* errors: not FMI 2.0, no co-simulation, a contract port missing, or with another causality,
-  type or unit;
+* errors: an archive orchestration.fmu_archive refuses (unsafe paths, zip bombs, limits), a
+  checksum other than the one required, a modelDescription that is not well-formed, declares
+  a DOCTYPE or fails the FMI 2.0 schema, not FMI 2.0, no co-simulation, a modelIdentifier
+  that is not a C identifier (it names the binary: a path would leave the folder), no binary
+  for this platform, a contract port missing, or with another causality, type or unit, two
+  contract ports on one FMU variable or value reference;
 * warnings: a Real port without a unit (assumed to be the contract's), inputs the contract
   does not drive (they stay at their start values), direct feedthrough or undeclared
   dependencies (with a feedthrough counterpart, an algebraic loop), a variability that differs
   from the contract's;
-* facts: FMI version, model identifier, capability flags, extra outputs.
+* facts: FMI version, model identifier, SHA-256 of the archive, capability flags, extra
+  outputs.
 
 The orchestrator runs the same check on every FMU a scenario names; errors stop the run
 before anything is loaded.
@@ -18,9 +23,15 @@ before anything is loaded.
 
 from __future__ import annotations
 
+import re
+import tempfile
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+from .fmu_archive import DEFAULT_LIMITS, ArchiveLimits, FmuArchiveError
+from .fmu_archive import read_model_description as read_archive
 from .slaves import ROLES
 
 
@@ -37,6 +48,10 @@ class Report:
     role: str
     findings: list[Finding] = field(default_factory=list)
     facts: dict[str, object] = field(default_factory=dict)
+    #: the archive's SHA-256 (None when the file could not be read)
+    sha256: str | None = None
+    #: fmpy's ModelDescription of the checked archive (None when it could not be read)
+    model_description: Any = field(default=None, repr=False, compare=False)
 
     @property
     def ok(self) -> bool:
@@ -59,32 +74,55 @@ class Report:
         return "\n".join(lines)
 
 
-def check_fmu(path: Path, role: str, port_map: dict[str, str] | None = None) -> Report:
-    """Check `path` against the `role` contract ("plant" or "controller")."""
-    from fmpy import read_model_description
+def check_fmu(
+    path: Path,
+    role: str,
+    port_map: dict[str, str] | None = None,
+    *,
+    sha256: str | None = None,
+    limits: ArchiveLimits = DEFAULT_LIMITS,
+) -> Report:
+    """Check `path` against the `role` contract ("plant" or "controller").
 
+    Never raises for a bad file: an unreadable, unsafe or malformed FMU is a report with an
+    error (the archive is inspected by orchestration.fmu_archive before fmpy parses a byte of
+    it). With `sha256`, an archive with another checksum is an error and nothing else is read.
+    """
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {', '.join(ROLES)}, not {role!r}")
     path = Path(path)
     port_map = port_map or {}
     report = Report(path, role)
     add = report.findings.append
-    if not path.is_file():
-        add(Finding("error", None, f"no such file: {path}"))
-        return report
     try:
-        md = read_model_description(str(path))
-    except Exception as exc:
-        add(Finding("error", None, f"not a readable FMU: {exc}"))
+        info, xml = read_archive(path, limits)
+    except FmuArchiveError as exc:
+        add(Finding("error", exc.entry, f"not a readable FMU: {exc.message}"))
         return report
+    report.sha256 = info.sha256
+    if sha256 is not None and info.sha256 != sha256.lower():
+        add(Finding("error", None, f"SHA-256 {info.sha256}, expected {sha256.lower()}: "
+                    "not the FMU that was asked for"))  # fmt: skip
+        return report
+    md, problem = _parse(xml)
+    if problem is not None:
+        add(Finding("error", "modelDescription.xml", problem))
+        return report
+    report.model_description = md
     report.facts["fmiVersion"] = md.fmiVersion
-    if md.fmiVersion != "2.0":
-        add(
-            Finding("error", None, f"FMI {md.fmiVersion}: this master drives FMI 2.0 co-simulation")
-        )
     cs = md.coSimulation
     if cs is None:
         add(Finding("error", None, "no CoSimulation element: model exchange only"))
         return report
     report.facts["modelIdentifier"] = cs.modelIdentifier
+    report.facts["sha256"] = info.sha256
+    binary = _binary(cs.modelIdentifier)
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", cs.modelIdentifier or ""):
+        what = f"modelIdentifier {cs.modelIdentifier!r} is not a C identifier"
+        add(Finding("error", None, f"{what}: it names the binary, it must not be a path"))
+        return report
+    if binary not in info.names:
+        add(Finding("error", None, f"no {binary}: the FMU has no binary for this platform"))
     for flag in ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate",
                  "canSerializeFMUstate", "needsExecutionTool",
                  "canBeInstantiatedOnlyOncePerProcess"):  # fmt: skip
@@ -94,6 +132,12 @@ def check_fmu(path: Path, role: str, port_map: dict[str, str] | None = None) -> 
 
     variables = {v.name: v for v in md.modelVariables}
     inputs, outputs = ROLES[role]
+    targets = Counter(port_map.get(p.name, p.name) for p in (*inputs, *outputs))
+    for name, n in targets.items():
+        if n > 1:
+            ports = [p.name for p in (*inputs, *outputs) if port_map.get(p.name, p.name) == name]
+            add(Finding("error", name, f"{n} contract ports map to it ({', '.join(ports)})"))
+    shared: dict[tuple, list[str]] = {}
     contract_names = set()
     for port in (*inputs, *outputs):
         name = port_map.get(port.name, port.name)
@@ -124,6 +168,12 @@ def check_fmu(path: Path, role: str, port_map: dict[str, str] | None = None) -> 
         if v.variability and v.variability != port.variability:
             add(Finding("warning", label, f"variability {v.variability!r}, the contract declares "
                         f"{port.variability!r}"))  # fmt: skip
+        shared.setdefault((v.type, v.valueReference), []).append(label)
+    for (type_, vr), labels in shared.items():
+        if len(labels) > 1:
+            others = ", ".join(labels[1:])
+            add(Finding("error", labels[0], f"shares {type_} value reference {vr} with "
+                        f"{others}: setting or reading one is the other"))  # fmt: skip
     for name, v in variables.items():
         if name in contract_names:
             continue
@@ -148,3 +198,100 @@ def check_fmu(path: Path, role: str, port_map: dict[str, str] | None = None) -> 
                         "algebraic loop if the counterpart has feedthrough too (this project's "
                         "FMUs have none)"))  # fmt: skip
     return report
+
+
+def _binary(model_identifier: str | None) -> str:
+    """The archive entry of the shared library fmpy loads on this platform."""
+    from fmpy import platform, sharedLibraryExtension
+
+    return f"binaries/{platform}/{model_identifier}{sharedLibraryExtension}"
+
+
+def _parse(xml: bytes) -> tuple[Any, str | None]:
+    """fmpy's ModelDescription of `xml`, or (None, what is wrong with it).
+
+    The bytes are parsed first without entity resolution, DTD or network (a modelDescription
+    has no DOCTYPE: one is refused, so fmpy's parser never expands an entity), the root and
+    fmiVersion are checked, then fmpy reads and XSD-validates exactly these bytes (from a
+    private temporary folder, as the extracted-FMU form it accepts).
+    """
+    from fmpy import read_model_description
+    from fmpy.model_description import ValidationError
+    from lxml import etree
+
+    parser = etree.XMLParser(
+        resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False
+    )
+    try:
+        root = etree.fromstring(xml, parser)
+    except etree.XMLSyntaxError as exc:
+        return None, f"not well-formed XML: {exc}"
+    except ValueError as exc:  # e.g. an encoding declaration lxml refuses
+        return None, f"not readable XML: {exc}"
+    docinfo = root.getroottree().docinfo
+    if docinfo.doctype or docinfo.internalDTD is not None:
+        return None, "declares a DOCTYPE (entities are refused; a modelDescription has none)"
+    if root.tag != "fmiModelDescription":
+        return None, f"root element <{root.tag}>, expected <fmiModelDescription>"
+    version = root.get("fmiVersion")
+    if version != "2.0":
+        shown = "no fmiVersion" if version is None else f"FMI {version}"
+        return None, f"{shown}: this master drives FMI 2.0 co-simulation"
+    problem = _structure_problem(root)
+    if problem is not None:
+        return None, problem
+    with tempfile.TemporaryDirectory(prefix="camt_md_") as folder:
+        (Path(folder) / "modelDescription.xml").write_bytes(xml)
+        try:
+            return read_model_description(folder), None
+        except ValidationError as exc:
+            problems = "; ".join(exc.problems[:3])
+            more = f" (and {len(exc.problems) - 3} more)" if len(exc.problems) > 3 else ""
+            return None, f"does not validate against the FMI 2.0 schema: {problems}{more}"
+        except etree.XMLSyntaxError as exc:
+            return None, f"not well-formed XML: {exc}"
+        except Exception as exc:  # fmpy's own checks past the schema raise bare Exceptions
+            kind = "" if type(exc) is Exception else f"{type(exc).__name__}: "
+            return None, f"fmpy cannot read it: {kind}{exc}"
+
+
+_INT32 = (-(2**31), 2**31 - 1)
+
+
+def parameter_problem(type_: str, value: object) -> str | None:
+    """Why `value` cannot be given to a parameter of FMI type `type_` (None: it can).
+
+    The FMU slave converts with float(), int() and bool(); checked here so that nothing is
+    converted silently (int(1.7) = 1, float(True) = 1.0) or wrapped (fmi2Integer is 32-bit).
+    """
+    is_bool = isinstance(value, bool)
+    is_number = isinstance(value, int | float) and not is_bool
+    if type_ == "Real":
+        return None if is_number else f"a Real parameter takes a number, not {value!r}"
+    if type_ in ("Integer", "Enumeration"):
+        integral = is_number and (isinstance(value, int) or float(value).is_integer())
+        if not integral:
+            return f"an {type_} parameter takes a whole number, not {value!r}"
+        if not _INT32[0] <= int(value) <= _INT32[1]:
+            return f"{value!r} does not fit a 32-bit fmi2Integer"
+        return None
+    if type_ == "Boolean":
+        return None if is_bool else f"a Boolean parameter takes true or false, not {value!r}"
+    return f"a {type_} parameter cannot be set from a scenario"
+
+
+def _structure_problem(root) -> str | None:
+    """ModelStructure indices that name no variable (fmpy would fail with an IndexError).
+
+    The schema checks that each index is an unsigned integer, not that it is one of the
+    1-based positions of ModelVariables/ScalarVariable; fmpy indexes its list with it."""
+    n = len(root.findall("ModelVariables/ScalarVariable"))
+    for unknown in root.iterfind("ModelStructure/*/Unknown"):
+        where = f"ModelStructure/{unknown.getparent().tag}"
+        tokens = [unknown.get("index", ""), *(unknown.get("dependencies") or "").split()]
+        for token in tokens:
+            digits = token.isascii() and token.isdigit() and len(token) <= 9
+            if not digits or not 1 <= int(token) <= n:
+                return (f"{where} (line {unknown.sourceline}): {token!r} is not the index of a "
+                        f"variable (1..{n})")  # fmt: skip
+    return None

@@ -67,29 +67,42 @@ def check_sample_rate(scenario: Scenario) -> str | None:
 
 
 def check_ports(scenario: Scenario) -> None:
-    """Each FMU's modelDescription against the contract (before anything is loaded): the
-    conformance check of `camt check-fmu`, then the scenario's parameters."""
-    from fmpy import read_model_description
-
-    from .conformance import check_fmu
+    """Each FMU against the contract, before anything is loaded: the conformance check of
+    `camt check-fmu` (it inspects the archive first, orchestration.fmu_archive, and compares
+    its SHA-256 with `plant.sha256` / `controller.sha256` when the scenario requires one),
+    then the scenario's parameters: each a parameter of the FMU, of a kind its type takes."""
+    from .conformance import check_fmu, parameter_problem
 
     for role, component in (("plant", scenario.plant), ("controller", scenario.controller)):
-        report = check_fmu(component.fmu, role, component.port_map)
+        expected = component.sha256
+        report = check_fmu(component.fmu, role, component.port_map, sha256=expected)
         error = report.first_error()
+        if error is not None and expected and report.sha256 not in (None, expected):
+            raise ScenarioError(
+                f"{scenario.path}: {role}.sha256",
+                f"{component.fmu}: the file's SHA-256 is {report.sha256}, "
+                f"the scenario requires {expected}",
+            )
         if error is not None:
             port = f"{error.port}: " if error.port else ""
             raise ScenarioError(
                 f"{scenario.path}: {role}.fmu", f"{component.fmu.name}: {port}{error.message}"
             )
-        variables = {v.name: v for v in read_model_description(str(component.fmu)).modelVariables}
+        variables = {v.name: v for v in report.model_description.modelVariables}
         values = plant_parameter_values(scenario) if role == "plant" else component.parameters
-        for key in values:
+        for key, value in values.items():
             name = component.port_map.get(key, key)
             v = variables.get(name)
             if v is None or v.causality != "parameter":
                 raise ScenarioError(
                     f"{scenario.path}: {role}.parameters.{key}",
                     f"{component.fmu.name} has no parameter {name!r}",
+                )
+            problem = parameter_problem(v.type, value)
+            if problem is not None:
+                raise ScenarioError(
+                    f"{scenario.path}: {role}.parameters.{key}",
+                    f"{component.fmu.name}: {name!r}: {problem}",
                 )
 
 

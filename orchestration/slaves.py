@@ -239,22 +239,28 @@ def exit_process(code: int) -> None:
     sys.exit(code)
 
 
-def _extracted(path, extract) -> str:
+def _extracted(path, extract=None) -> str:
     """One extraction per FMU file and process, shared by all its instances.
 
     Each extraction holds its own copy of the pythonfmu binary, and every copy that is loaded
     stays loaded (with its static state) until the process exits: extracting per run piles up
     copies, and their teardown at exit was seen to corrupt the heap after many runs. Keyed by
     path, size and mtime, so a rebuilt FMU is extracted afresh. Removed at exit.
+
+    Extraction goes through orchestration.fmu_archive (entry, size and compression-ratio
+    limits, nothing outside a private folder; FmuArchiveError otherwise), never fmpy's
+    `extract`: the `extract` argument is ignored and may be dropped by the caller.
     """
     from pathlib import Path
+
+    from .fmu_archive import extract as safe_extract
 
     p = Path(path).resolve()
     st = p.stat()
     key = (str(p), st.st_size, st.st_mtime_ns)
     folder = _EXTRACTED.get(key)
     if folder is None:
-        folder = _EXTRACTED[key] = extract(str(p))
+        folder = _EXTRACTED[key] = str(safe_extract(p))
     return folder
 
 

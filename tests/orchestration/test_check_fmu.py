@@ -63,3 +63,88 @@ def test_not_an_fmu(tmp_path):
     report = check_fmu(bad, "plant")
     assert not report.ok and "not a readable FMU" in report.findings[0].message
     assert not check_fmu(tmp_path / "missing.fmu", "plant").ok
+
+
+def _scenario(tmp_path, extra: str):
+    path = tmp_path / "s.yaml"
+    path.write_text("name: s\nsimulation: {step: 1.0e-4, stop_time: 0.001}\n" + extra)
+    return load(path)
+
+
+def test_the_report_gives_the_checksum_and_can_require_one(capsys):
+    from orchestration.fmu_archive import sha256
+
+    path = DEFAULT_FMUS["plant"]
+    actual = sha256(path)
+    report = check_fmu(path, "plant")
+    assert report.sha256 == report.facts["sha256"] == actual
+    assert check_fmu(path, "plant", sha256=actual.upper()).ok
+    wrong = check_fmu(path, "plant", sha256="0" * 64)
+    assert not wrong.ok and wrong.model_description is None
+    assert f"SHA-256 {actual}, expected {'0' * 64}" in wrong.first_error().message
+    assert main(["check-fmu", str(path), "--role", "plant"]) == 0
+    assert f"sha256: {actual}" in capsys.readouterr().out
+
+
+def test_a_scenario_can_require_the_fmus_checksum(tmp_path):
+    from orchestration.fmu_archive import sha256
+    from orchestration.runner import check_ports
+    from orchestration.scenario import ScenarioError
+
+    path = DEFAULT_FMUS["plant"]
+    check_ports(_scenario(tmp_path, f"plant: {{fmu: {path}, sha256: {sha256(path)}}}\n"))
+    with pytest.raises(ScenarioError) as info:
+        check_ports(_scenario(tmp_path, f"plant: {{fmu: {path}, sha256: {'ab' * 32}}}\n"))
+    assert info.value.where.endswith("plant.sha256")
+    assert str(path) in info.value.message
+    assert f"SHA-256 is {sha256(path)}, the scenario requires {'ab' * 32}" in info.value.message
+
+
+@pytest.mark.parametrize(
+    ("extra", "where", "message"),
+    [
+        ("plant: {parameters: {M: true}}\n", "plant.parameters.M",
+         "'M': a Real parameter takes a number, not True"),
+        ("controller: {parameters: {auto_shift: 1}}\n", "controller.parameters.auto_shift",
+         "'auto_shift': a Boolean parameter takes true or false, not 1"),
+        ("initial: {gear: 2}\ncontroller: {parameters: {auto_shift: true}}\n", None, None),
+    ],
+)  # fmt: skip
+def test_parameter_values_must_fit_the_fmu_variable_type(tmp_path, extra, where, message):
+    """FmuSlave converts with float(), int(), bool(): a wrong kind is refused, not converted."""
+    from orchestration.runner import check_ports
+    from orchestration.scenario import ScenarioError
+
+    scenario = _scenario(tmp_path, extra)
+    if where is None:
+        check_ports(scenario)
+        return
+    with pytest.raises(ScenarioError) as info:
+        check_ports(scenario)
+    assert info.value.where.endswith(where) and message in info.value.message
+
+
+def test_unsafe_or_incomplete_archives_are_errors_of_the_report(tmp_path, capsys):
+    import zipfile
+
+    with zipfile.ZipFile(DEFAULT_FMUS["plant"]) as zf:
+        md = zf.read("modelDescription.xml")
+    evil = tmp_path / "evil.fmu"
+    with zipfile.ZipFile(evil, "w") as zf:
+        zf.writestr("modelDescription.xml", md)
+        zf.writestr("../../escape.so", b"x")
+    report = check_fmu(evil, "plant")
+    error = report.first_error()
+    assert error.port == "../../escape.so" and "'..' in the path" in error.message
+    assert main(["check-fmu", str(evil), "--role", "plant"]) == 1
+    assert (
+        "ERROR [../../escape.so]: not a readable FMU: '..' in the path" in capsys.readouterr().out
+    )
+
+    no_binary = tmp_path / "no_binary.fmu"
+    with zipfile.ZipFile(no_binary, "w") as zf:
+        zf.writestr("modelDescription.xml", md)
+    report = check_fmu(no_binary, "plant")
+    assert "no binaries/linux64/CamtPlant.so: the FMU has no binary for this platform" in (
+        report.first_error().message
+    )
