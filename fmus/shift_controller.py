@@ -10,9 +10,11 @@ Gauss–Seidel with the plant first those inputs are exactly the plant's outputs
 the loop closes over one communication step, as on an ECU; under Jacobi they are the
 plant's outputs at t (one step older). At the end of initialization the outputs are the
 bumpless holding command of `controller.initial_outputs` for the inputs set during
-initialization (the plant's outputs at t0).
+initialization (the plant's outputs at t0); inputs the step would refuse (non-finite, an
+engaged gear out of range) fail the initialization instead.
 """
 
+import math
 import warnings
 
 from pythonfmu.enums import Fmi2Status
@@ -20,7 +22,7 @@ from pythonfmu.enums import Fmi2Status
 from controller import ControllerError, ControllerInputs, initial_outputs
 from controller import ShiftController as Controller
 from controller.ports import PORTS, parameters_from_ports
-from fmus.slave_support import SafeSlave, StepRejectedError
+from fmus.slave_support import SafeSlave, StepRejectedError, escape_log
 
 _PARAMETERS = tuple(p.name for p in PORTS if p.causality == "parameter")
 
@@ -44,10 +46,18 @@ class ShiftController(SafeSlave):
 
     def _create(self, start_time: float) -> None:
         params = parameters_from_ports({name: getattr(self, name) for name in _PARAMETERS})
+        inputs = self._inputs()
+        _check_initial_inputs(inputs, len(params.gear_ratios))
         self._controller = Controller(params)
         self._h = None
         # outputs at t0, before any step, from the inputs the master set during initialization
-        self._write_outputs(initial_outputs(params, self._inputs()))
+        self._write_outputs(initial_outputs(params, inputs))
+
+    def _build_for_restore(self, start_time: float) -> None:
+        # the restored state brings its own outputs and inputs: no initial command
+        params = parameters_from_ports({name: getattr(self, name) for name in _PARAMETERS})
+        self._controller = Controller(params)
+        self._h = None
 
     def _inputs(self) -> ControllerInputs:
         return ControllerInputs(
@@ -69,7 +79,7 @@ class ShiftController(SafeSlave):
                 warnings.simplefilter("always")
                 outputs = self._controller.step(t + h, h, self._inputs())
             for w in caught:
-                self.log(str(w.message).replace("%", "%%"), Fmi2Status.warning)
+                self.log(escape_log(w.message), Fmi2Status.warning)
             self._h = h
         else:
             outputs = self._controller.step(t + h, h, self._inputs())
@@ -81,3 +91,18 @@ class ShiftController(SafeSlave):
     def _restore_component_state(self, state) -> None:
         self._controller.set_state(state["controller"])
         self._h = state["h"]
+
+
+def _check_initial_inputs(inputs: ControllerInputs, n_gears: int) -> None:
+    """The initial command is computed from the inputs set during initialization: refuse
+    values the controller's step would refuse (a NaN measurement would otherwise clamp to a
+    full-supply voltage command)."""
+    for name, value in zip(ControllerInputs._fields, inputs, strict=True):
+        if name in ("engaged_gear", "gear_request"):
+            continue
+        if not (isinstance(value, float | int) and math.isfinite(value)):
+            raise StepRejectedError(f"input {name!r} = {value!r} is not finite")
+    if not (isinstance(inputs.engaged_gear, int) and 0 <= inputs.engaged_gear <= n_gears):
+        raise StepRejectedError(
+            f"input 'engaged_gear' = {inputs.engaged_gear!r} is out of range 0..{n_gears}"
+        )
