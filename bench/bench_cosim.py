@@ -56,7 +56,7 @@ def run() -> list[tuple[str, float, str]]:
 
     scenario = load(SCENARIO)
     ensure_default_fmus(scenario, quiet=True)
-    jacobi = dataclasses.replace(scenario, coupling="jacobi", initialization="none")
+    jacobi = dataclasses.replace(scenario, coupling="jacobi")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         subprocess.run(

@@ -43,6 +43,7 @@ that FMU; it imports nothing from the project.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import numbers
@@ -150,6 +151,8 @@ class SafeSlave(Fmi2Slave):
     # a bad call instead. A refused get returns what it can read and NaN / 0 / False / "".
     def get_real(self, vrs):
         if self._state in _READABLE:
+            if self._state == INITIALIZATION_MODE:
+                self._calculate_initial_outputs()
             d, names = self.__dict__, self._get_names["Real"]
             try:
                 return [float(d[names[vr]]) for vr in vrs]
@@ -159,6 +162,8 @@ class SafeSlave(Fmi2Slave):
 
     def get_integer(self, vrs):
         if self._state in _READABLE:
+            if self._state == INITIALIZATION_MODE:
+                self._calculate_initial_outputs()
             d, names = self.__dict__, self._get_names["Integer"]
             try:
                 return [int(d[names[vr]]) for vr in vrs]
@@ -168,6 +173,8 @@ class SafeSlave(Fmi2Slave):
 
     def get_boolean(self, vrs):
         if self._state in _READABLE:
+            if self._state == INITIALIZATION_MODE:
+                self._calculate_initial_outputs()
             d, names = self.__dict__, self._get_names["Boolean"]
             try:
                 return [bool(d[names[vr]]) for vr in vrs]
@@ -177,6 +184,8 @@ class SafeSlave(Fmi2Slave):
 
     def get_string(self, vrs):
         if self._state in _READABLE:
+            if self._state == INITIALIZATION_MODE:
+                self._calculate_initial_outputs()
             d, names = self.__dict__, self._get_names["String"]
             try:
                 return [str(d[names[vr]]) for vr in vrs]
@@ -427,6 +436,19 @@ class SafeSlave(Fmi2Slave):
             return (f"{what} is a {port.variability} parameter: it can be set only before "
                     "fmi2ExitInitializationMode")  # fmt: skip
         return "no value reference is settable"  # pragma: no cover (called after a refusal)
+
+    def _calculate_initial_outputs(self) -> None:
+        """The outputs in initialization mode, from the parameters and inputs set so far.
+
+        FMI 2.0 lets a master read the outputs (InitialUnknowns) in initialization mode and
+        expects them computed from the values set: a master with an initialization pass
+        (fmpy's container FMU, OMSimulator) hands the plant's initial outputs to the
+        controller and the controller's holding command to the plant before either leaves
+        initialization. A component that cannot be built yet (a value still to be set) keeps
+        its outputs; the error, if it stays, is exitInitializationMode's to report.
+        """
+        with contextlib.suppress(Exception):  # not an error before exitInitializationMode
+            self._create(self._start_time)
 
     def _refused_get(self, kind: str, vrs) -> list:
         names, d = self._get_names[kind], self.__dict__

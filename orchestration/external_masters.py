@@ -1,13 +1,14 @@
 """The same two FMUs under other co-simulation masters: Ecos (ecospy) and libcosim (libcosimpy).
 
-Both are Jacobi fixed-step masters without an initialization pass: they apply start values
-after the FMUs' initialization and transfer connected values only from the first
-communication point on, so the controller's outputs at t0 are computed from its inputs' start
-values (0 V for the first step). This project's master reproduces that with
-`simulation.initialization: none`; its default (`exchange`) hands the plant's initial
-outputs to the controller during initialization instead (the bumpless holding command from
-t0). The system is wired through each tool's own API with the
-connections of the coupling contract, the scenario's parameters as start values, its
+Both are Jacobi fixed-step masters with an initialization pass: they read the FMUs' outputs
+in initialization mode and pass them along the connections before the FMUs leave it. The
+FMUs compute those outputs from the values set so far (fmus/slave_support.py), so the
+controller starts from the plant's initial outputs with its bumpless holding command — this
+project's `simulation: {coupling: jacobi, initialization: exchange}`, the default
+initialization (tests/interop/test_other_masters.py: round-off agreement).
+
+The system is wired through each tool's own API with the connections of the coupling
+contract, the scenario's parameters as start values, its
 constant torque demand set before the start, and its timed shift requests applied by
 stepping to the request time and setting the controller's `gear_request` input. Outputs are
 read after every step, so the traces line up with this project's Jacobi traces row by row.

@@ -1,6 +1,11 @@
 """The same FMUs under Ecos (ecospy) and libcosim (libcosimpy): the traces of this project's
-Jacobi master, with the other masters' initialization (`initialization: none`), agree with
-theirs to round-off. The default initialization (`exchange`) differs in the first step only."""
+Jacobi master with its default initialization (`exchange`) agree with theirs to round-off.
+
+Both masters read the FMUs' outputs in initialization mode and pass them on along the
+connections before the FMUs leave initialization; the FMUs compute those outputs from the
+values set so far (fmus/slave_support.py), so the controller starts from the plant's
+initial outputs with its holding command, as with `exchange`. Without the exchange
+(`initialization: none`) the first step differs (0 V for 0.1 ms)."""
 
 from __future__ import annotations
 
@@ -17,7 +22,7 @@ from orchestration.scenario import load
 pytestmark = pytest.mark.integration
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "upshift_1_2.yaml"
-TOLERANCE = 1e-9  # relative to each signal's largest magnitude; measured ≤ 1e-12
+TOLERANCE = 1e-9  # relative to each signal's largest magnitude; measured ≤ 8e-13
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +30,7 @@ def scenario():
     s = load(SCENARIO)
     # long enough for the release, dog release and free fly of the 1→2 shift requested at 0.1 s
     s = dataclasses.replace(
-        s, coupling="jacobi", initialization="none", stop_time=0.4, n_steps=4000
+        s, coupling="jacobi", initialization="exchange", stop_time=0.4, n_steps=4000
     )
     ensure_default_fmus(s, quiet=True)
     return s
@@ -56,9 +61,9 @@ def test_other_master_matches_our_jacobi(scenario, ours, runner):
     assert np.max(np.abs(ours["vehicle_jerk"])) > 20.0
 
 
-def test_default_initialization_differs_in_the_first_step_only(scenario, ours):
-    exchange = _ours(dataclasses.replace(scenario, initialization="exchange"))
-    first = abs(exchange["motor_current"][0] - ours["motor_current"][0])
+def test_without_the_exchange_the_first_step_differs(scenario, ours):
+    none = _ours(dataclasses.replace(scenario, initialization="none"))
+    first = abs(none["motor_current"][0] - ours["motor_current"][0])
     assert first > 50.0  # 0 V for the first 0.1 ms without the exchange: a current dip of ~88 A
-    v = np.max(np.abs(exchange["vehicle_speed"] - ours["vehicle_speed"]))
+    v = np.max(np.abs(none["vehicle_speed"] - ours["vehicle_speed"]))
     assert v < 1e-3  # m/s: the dip is recovered within a few milliseconds

@@ -16,8 +16,10 @@ implementation with itself. Per call it predicts
   (Error message, error state).
 
 Values: a get returns what was last set (or the start value) for inputs and parameters; the
-outputs change only in exitInitializationMode, an accepted doStep, setFMUstate and reset (no
-direct feedthrough, as declared), are finite, and depend only on the experiment, the
+outputs change only in initializationMode (where they are calculated from the values set so
+far, FMI 2.0 InitialUnknowns: a set there makes them unknown until read again),
+exitInitializationMode, an accepted doStep, setFMUstate and reset (no direct feedthrough, as
+declared), are finite, and depend only on the experiment, the
 parameters, the inputs and the step sequence (`lineage`): a state restored and stepped again
 with the same inputs must give the same outputs, bit for bit.
 """
@@ -204,7 +206,7 @@ class Model:
         if not c.setup:
             return self._refuse("setupExperiment must come first")
         expect = self._ok()
-        c.state = INITIALIZATION_MODE
+        c.state, c.outputs, c.lineage = INITIALIZATION_MODE, None, None
         return expect
 
     def exit_initialization_mode(self) -> Expect:
@@ -289,6 +291,8 @@ class Model:
                 return self._refuse(f"{v.name} ({v.causality}, {v.variability}) not settable")
         expect = self._ok()
         c.values.update(zip(vrs, values, strict=True))
+        if c.state == INITIALIZATION_MODE:  # the outputs follow the values set (InitialUnknowns)
+            c.outputs, c.lineage = None, None
         return expect
 
     def reset(self) -> Expect:
