@@ -38,6 +38,9 @@ class FmuSpec:
     exclude: tuple[str, ...] = ()  # package files the FMU does not need
     #: outputs change at a communication point when inputs are set (False: only in doStep)
     feedthrough: bool = False
+    #: canHandleVariableCommunicationStepSize: the controller is a sampled controller whose
+    #: gains and filters are discretized at its communication step, so it runs at one h
+    variable_step: bool = True
 
     @property
     def adapter(self) -> Path:
@@ -52,7 +55,7 @@ SPECS = (
         "ports",
         exclude=("continuous_reference.py", "scripted_shift.py"),
     ),
-    FmuSpec("ShiftController", "shift_controller", "controller", "ports"),
+    FmuSpec("ShiftController", "shift_controller", "controller", "ports", variable_step=False),
 )
 
 
@@ -90,7 +93,7 @@ def build(spec: FmuSpec, out: Path) -> Path:
             dest=out,
             project_files=project,
             needsExecutionTool="true",
-            canHandleVariableCommunicationStepSize="true",
+            canHandleVariableCommunicationStepSize="true" if spec.variable_step else "false",
             canGetAndSetFMUstate="true",
             canSerializeFMUstate="true",
         )

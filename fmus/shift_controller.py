@@ -4,14 +4,16 @@ Built by `make fmus` into `fmus/build/ShiftController.fmu` (model identifier
 ShiftController). The build packs `src/controller` and `fmus/slave_support.py` under module
 names unique to this FMU and rewrites the two imports below accordingly.
 
-Timing: `doStep(t, h)` takes the inputs set before it as the measurements at t + h and
-computes the commands for [t + h, t + 2h] (`ShiftController.step(t + h, h, inputs)`). Under
-Gauss–Seidel with the plant first those inputs are exactly the plant's outputs at t + h, and
-the loop closes over one communication step, as on an ECU; under Jacobi they are the
-plant's outputs at t (one step older). At the end of initialization the outputs are the
-bumpless holding command of `controller.initial_outputs` for the inputs set during
-initialization (the plant's outputs at t0); inputs the step would refuse (non-finite, an
-engaged gear out of range) fail the initialization instead.
+Timing: one communication step size h per run (the first doStep's; the modelDescription
+says canHandleVariableCommunicationStepSize = false). `doStep(t, h)` takes the inputs set
+before it as the measurements at t + h and computes the commands for [t + h, t + 2h]
+(`ShiftController.step(t + h, h, inputs)`). Under Gauss–Seidel with the plant first those
+inputs are exactly the plant's outputs at t + h, and the loop closes over one communication
+step, as on an ECU; under Jacobi they are the plant's outputs at t (one step older). At the
+end of initialization (and whenever they are read in initialization mode) the outputs are
+the bumpless holding command of `controller.initial_outputs` for the inputs set so far (the
+plant's outputs at t0); inputs the step would refuse (non-finite, an engaged gear out of
+range) fail the initialization instead.
 """
 
 import math
@@ -25,6 +27,9 @@ from controller.ports import PORTS, parameters_from_ports
 from fmus.slave_support import SafeSlave, StepRejectedError, escape_log
 
 _PARAMETERS = tuple(p.name for p in PORTS if p.causality == "parameter")
+#: relative difference of h from the run's first h accepted as round-off (a master's
+#: t_{k+1} - t_k in floating point)
+_STEP_RTOL = 1e-9
 
 
 class ShiftController(SafeSlave):
@@ -74,13 +79,21 @@ class ShiftController(SafeSlave):
     def _step(self, t: float, h: float) -> None:
         if self._controller is None:
             raise StepRejectedError("the controller was not initialized (see the earlier error)")
-        if h != self._h:  # the controller warns once per new sample period: pass it on
+        if h != self._h:  # the first step (or h within round-off of it)
+            if self._h is not None and abs(h - self._h) > _STEP_RTOL * self._h:
+                raise StepRejectedError(
+                    f"communication step size h = {h!r} s differs from this run's "
+                    f"h = {self._h!r} s: the controller is sampled at one period (its loops are "
+                    "discretized at h; canHandleVariableCommunicationStepSize = false)"
+                )
+            # the controller warns once per new sample period: pass it on
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 outputs = self._controller.step(t + h, h, self._inputs())
             for w in caught:
                 self.log(escape_log(w.message), Fmi2Status.warning)
-            self._h = h
+            if self._h is None:
+                self._h = h
         else:
             outputs = self._controller.step(t + h, h, self._inputs())
         self._write_outputs(outputs)

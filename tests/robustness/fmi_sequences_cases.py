@@ -91,17 +91,13 @@ def _controller_accepts(v, x) -> bool:
 
 
 def _controller_time_ok(last, t: float, h: float) -> bool:
-    """KNOWN LIMITATION of ShiftController.fmu (reported with issue 10, not fixed here): it
-    declares canHandleVariableCommunicationStepSize, but doStep(t, h) runs the controller's
-    sample at t + h holding its command for [t + h, t + 2h], and the controller refuses a
-    sample before the end of the previous period — so a step shorter than the one before is
-    rejected ("time must not go backwards"). Pinned exactly (the controller's own 1e-9
-    relative slack), so that a fix shows up here as a failure to update."""
+    """ShiftController.fmu runs at one communication step size (it declares
+    canHandleVariableCommunicationStepSize = false): after an accepted step, a doStep whose h
+    differs from that step's by more than 1e-9 relative is rejected."""
     if last is None:
         return True
-    t_prev, h_prev = last
-    sample_prev = t_prev + h_prev
-    return not t + h < sample_prev + h_prev - 1e-9 * (abs(sample_prev) + h_prev)
+    _t_prev, h_prev = last
+    return abs(h - h_prev) <= 1e-9 * h_prev
 
 
 CONTRACTS = {
