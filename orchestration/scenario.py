@@ -155,6 +155,8 @@ _NULL, _BOOL, _INT, _FLOAT, _STR = (_TAG + t for t in ("null", "bool", "int", "f
 #: a plain scalar that YAML 1.1 (PyYAML) and YAML 1.2 read differently
 _AMBIGUOUS = "tag:camt-cosim,2026:yaml-1.1-or-1.2"
 _MERGE = _TAG + "merge"
+#: UTF-16 surrogates: PyYAML turns the escapes "\ud800\udc00" into two, not one character
+_SURROGATE = re.compile("[\ud800-\udfff]")
 _NO_MERGE = "merge keys (<<) are not supported: write the keys out"
 #: the YAML 1.2 core schema (§10.3.2), which other tools (and YAML 1.2 parsers) apply
 _CORE_SCHEMA = (
@@ -223,6 +225,20 @@ class _StrictLoader(yaml.SafeLoader):
                 return False
         return False
 
+    def _join_surrogates(self, node, text: str) -> str:
+        """Surrogate pairs joined: JSON writes U+1F600 as "\\ud83d\\ude00", which YAML 1.2 (a
+        superset of JSON) means too, where PyYAML leaves two halves. A lone half is refused."""
+        try:
+            return text.encode("utf-16-le", "surrogatepass").decode("utf-16-le")
+        except UnicodeDecodeError:
+            bad = ord(_SURROGATE.search(text).group())
+            raise _Refused(
+                f"the escape \\u{bad:04x} is half of a UTF-16 surrogate pair, not a character: "
+                "write the character itself (or \\U and 8 hex digits)",
+                node.start_mark,
+                self.key_path(),
+            ) from None
+
     def compose_node(self, parent, index):
         if self._depth >= MAX_DEPTH:
             mark = self.peek_event().start_mark
@@ -241,7 +257,10 @@ class _StrictLoader(yaml.SafeLoader):
 
     def construct_object(self, node, deep=False):
         try:
-            return super().construct_object(node, deep=deep)
+            data = super().construct_object(node, deep=deep)
+            if isinstance(data, str) and _SURROGATE.search(data):
+                data = self._join_surrogates(node, data)
+            return data
         except yaml.YAMLError:
             raise
         except (ValueError, TypeError, KeyError, AttributeError, IndexError, OverflowError) as exc:

@@ -430,6 +430,8 @@ def test_unmutated_schema_documents_load(folder):
 @example(GOOD.replace("stop_time: 0.01", "stop_time: 0.01, stop_time: 0.02"))  # duplicate
 @example("base: &b {step: 1.0e-4}\nsimulation: {<<: *b, stop_time: 0.01}\nname: t\n")  # merge
 @example("")  # empty file
+@example(GOOD + 'description: "\\ud800"\n')  # a lone surrogate: no encoder writes it
+@example(GOOD + 'description: "\\ud83d\\ude00"\n')  # a surrogate pair (JSON style): one character
 def test_any_text_loads_or_fails_with_a_scenario_error(folder, text):
     path = folder / "text.yaml"
     path.write_text(text, errors="surrogatepass")
@@ -500,13 +502,10 @@ def sweep_documents(draw) -> dict:
 
 
 def _sweep_safe(value) -> bool:
-    """Values the sweep fuzzing may put anywhere. Two known bugs of orchestration/sweep.py
-    (not this module's to fix) are kept out: sample sizes are not bounded (a grid of three
-    ranges with n = 10**4 each is 10**12 points: MemoryError), and a NUL in `base` raises
-    ValueError (a strict xfail test below, which fails once it is fixed)."""
-    if isinstance(value, int) and not isinstance(value, bool):
-        return abs(value) < 50
-    return not (isinstance(value, str) and "\x00" in value)
+    """Values the sweep fuzzing may put anywhere. A known limitation of orchestration/sweep.py
+    (not this module's to fix) is kept out: sample sizes are not bounded (a grid of three
+    ranges with n = 10**4 each is 10**12 points: MemoryError)."""
+    return not isinstance(value, int) or isinstance(value, bool) or abs(value) < 50
 
 
 small_values = bad_values.filter(_sweep_safe)
@@ -514,17 +513,16 @@ small_values = bad_values.filter(_sweep_safe)
 
 @settings(max_examples=settings().max_examples * 2)
 @given(mutated(sweep_documents(), small_values))
+# found by the long profile: a surrogate-pair escape in `base` gave two lone surrogates, and
+# Path.resolve() raised UnicodeEncodeError (the pair is now one character, a lone half refused)
+@example(
+    'name: A\nbase: "\\ud800\\udc00"\nparameters: {controller.t_D: {range: [0.125, 0.25], n: 2}}\n'
+)
+@example('name: A\nbase: "\\udc00"\nparameters: {controller.t_D: [0.1]}\n')
+@example('name: A\nbase: "a\\0b"\nparameters: {controller.t_D: [0.1]}\n')  # ValueError: NUL
 def test_sweep_documents_load_or_fail_with_a_scenario_error(folder, text):
     path = folder / "sweep.yaml"
     path.write_text(text, errors="surrogatepass")
     sweep = _outcome("sweep", path, load_sweep)
     if sweep is not None:
         assert isinstance(sweep, Sweep) and sweep.points
-
-
-@pytest.mark.xfail(strict=True, raises=ValueError, reason="sweep.py: Path.is_file() on a NUL")
-def test_known_bug_a_nul_in_the_sweep_base_path(folder):
-    path = folder / "nul_base.yaml"
-    path.write_text('name: s\nbase: "a\\0b"\nparameters: {controller.t_D: [0.1]}\n')
-    with pytest.raises(ScenarioError):
-        load_sweep(path)
