@@ -6,6 +6,7 @@ camt validate SCENARIO           check a scenario (schema, files, ports) without
 camt compare A B [--rtol R]      compare two traces.csv signal by signal
 camt convergence SCENARIO        co-simulation at h, h/2, h/4 against a fine reference
 camt check-fmu FMU --role R      does a (third-party) FMU fit the plant/controller contract?
+                                 [--port-map FILE] [--sha256 HEX]
 camt export-ssp SCENARIO -o F    the system as an SSP 1.0 archive (XSD-checked)
 camt export-fmu SCENARIO -o F    the system as one co-simulation FMU (fmpy container FMU)
 camt fmu-env [--format sh|env]   environment for non-Python FMI hosts (eval "$(camt fmu-env)")
@@ -15,6 +16,7 @@ camt build-fmus [--out DIR]      build CamtPlant.fmu and ShiftController.fmu (= 
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
@@ -157,12 +159,13 @@ def _convergence(args) -> int:
 
 def _check_fmu(args) -> int:
     from .conformance import check_fmu
-    from .scenario import ScenarioError, read_yaml
+    from .scenario import ScenarioError, read_yaml, refuse_ambiguous
 
     port_map = {}
     if args.port_map is not None:
         try:
             port_map = read_yaml(args.port_map)
+            refuse_ambiguous(args.port_map, port_map)
         except ScenarioError as exc:
             print(f"camt check-fmu: {exc}", file=sys.stderr)
             return BAD_INPUT
@@ -172,7 +175,10 @@ def _check_fmu(args) -> int:
             print(f"camt check-fmu: {args.port_map}: expected a mapping of contract name: FMU name",
                   file=sys.stderr)  # fmt: skip
             return BAD_INPUT
-    report = check_fmu(args.fmu, args.role, port_map)
+    if args.sha256 is not None and not re.fullmatch(r"[0-9a-fA-F]{64}", args.sha256):
+        print(f"camt check-fmu: --sha256 {args.sha256!r}: expected 64 hex digits", file=sys.stderr)
+        return BAD_INPUT
+    report = check_fmu(args.fmu, args.role, port_map, sha256=args.sha256)
     print(report.text())
     return OK if report.ok else RUN_FAILED
 
@@ -303,6 +309,7 @@ def main(argv: list[str] | None = None) -> int:
     chk.add_argument("fmu", type=Path)
     chk.add_argument("--role", choices=("plant", "controller"), required=True)
     chk.add_argument("--port-map", type=Path, default=None, help="YAML: contract name: FMU name")
+    chk.add_argument("--sha256", default=None, help="require this SHA-256 of the FMU file")
     exp = sub.add_parser("export-ssp", help="write the system as an SSP 1.0 archive")
     exp.add_argument("scenario", type=Path)
     exp.add_argument("-o", "--output", type=Path, required=True)

@@ -239,7 +239,7 @@ def exit_process(code: int) -> None:
     sys.exit(code)
 
 
-def _extracted(path, extract=None) -> str:
+def _extracted(path) -> str:
     """One extraction per FMU file and process, shared by all its instances.
 
     Each extraction holds its own copy of the pythonfmu binary, and every copy that is loaded
@@ -249,7 +249,7 @@ def _extracted(path, extract=None) -> str:
 
     Extraction goes through orchestration.fmu_archive (entry, size and compression-ratio
     limits, nothing outside a private folder; FmuArchiveError otherwise), never fmpy's
-    `extract`: the `extract` argument is ignored and may be dropped by the caller.
+    `extract`.
     """
     from pathlib import Path
 
@@ -298,7 +298,7 @@ class FmuSlave:
     """
 
     def __init__(self, path, role: str, parameters: dict, port_map: dict, name: str) -> None:
-        from fmpy import extract, read_model_description
+        from fmpy import read_model_description
         from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
         self.name = name
@@ -310,7 +310,7 @@ class FmuSlave:
         self._slot = HEARTBEAT.register(name)
         self._hb = HEARTBEAT.slots  # after register: a full private record starts a new one
         self._code0 = 64.0 * self._slot
-        self._unzipdir = _extracted(path, extract)
+        self._unzipdir = _extracted(path)
         self._variables = {v.name: v for v in self.md.modelVariables}
         inputs, outputs = ROLES[role]
         rename = lambda n: port_map.get(n, n)  # noqa: E731

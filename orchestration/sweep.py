@@ -32,7 +32,17 @@ from typing import Any
 import numpy as np
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from .scenario import Scenario, ScenarioError, _kind, _Node, _number, load, read_yaml
+from .scenario import (
+    Scenario,
+    ScenarioError,
+    _kind,
+    _name,
+    _Node,
+    _number,
+    load,
+    read_yaml,
+    refuse_ambiguous,
+)
 
 # ---------------------------------------------------------------------- addresses
 #: scenario fields a sweep parameter can address (besides controller.* and plant.*)
@@ -139,13 +149,21 @@ class Sweep:
         return tuple(p.address for p in self.parameters)
 
 
+#: the most points one sweep may have: each is a co-simulation of a few seconds, so this is
+#: already days of computing; a typo (n: 10000 on three grid axes) is refused, not allocated
+MAX_POINTS = 100_000
+
+
 def load_sweep(path: str | Path) -> Sweep:
     """Read and validate a sweep file; every problem is one ScenarioError naming file and key."""
     path = Path(path)
-    top = _Node(path, "", read_yaml(path))
-    name = top.string("name")
+    data = read_yaml(path)
+    top = _Node(path, "", data)
+    name = _name(top)  # the output folder out/sweeps/NAME: one plain name
     description = top.string("description", "")
     base_raw = top.string("base")
+    if "\0" in base_raw:  # the OS cannot name such a file (Path.is_file raises ValueError)
+        raise ScenarioError(top.where("base"), "a file name cannot contain a NUL character")
     base_path = Path(base_raw)
     base_path = base_path if base_path.is_absolute() else (path.parent / base_path).resolve()
     if not base_path.is_file():
@@ -158,7 +176,7 @@ def load_sweep(path: str | Path) -> Sweep:
     sample = _Node(path, "sample", sample_raw)
     method = sample.string("method", "grid", ("grid", "lhs"))
     if method == "lhs":
-        n_points = sample.integer("n", minimum=1)
+        n_points = sample.integer("n", minimum=1, maximum=MAX_POINTS)
         seed = sample.integer("seed", minimum=0)
     else:
         n_points, seed = None, None
@@ -207,9 +225,18 @@ def load_sweep(path: str | Path) -> Sweep:
     pareto.finish()
     top.finish()
 
+    refuse_ambiguous(path, data)  # what the schema did not read as a value (metric names ...)
+
     # every metric used anywhere is collected, in a stable order
     metrics = list(dict.fromkeys([*metrics_raw, px, py, *(c.metric for c in constraints)]))
     if method == "grid":
+        size = math.prod(len(p.values) if p.values is not None else p.n for p in parameters)
+        if size > MAX_POINTS:
+            raise ScenarioError(
+                f"{path}: parameters",
+                f"the grid has {size} points, more than {MAX_POINTS}: use fewer values per "
+                "parameter or a Latin-hypercube sample (sample: {method: lhs, n: N, seed: S})",
+            )
         points = grid_points(parameters)
     else:
         points = lhs_points(parameters, n_points, seed)
@@ -312,7 +339,7 @@ def _parameter(parent: _Node, address: str, method: str, base: Scenario) -> Para
         raise ScenarioError(node.where("range"), "a log range needs low > 0")
     n = None
     if method == "grid":
-        n = node.integer("n", minimum=2)
+        n = node.integer("n", minimum=2, maximum=MAX_POINTS)
     elif "n" in raw:
         raise ScenarioError(
             node.where("n"), "a Latin-hypercube sample sets its size in sample.n, not per range"

@@ -84,6 +84,11 @@ def test_the_report_gives_the_checksum_and_can_require_one(capsys):
     assert f"SHA-256 {actual}, expected {'0' * 64}" in wrong.first_error().message
     assert main(["check-fmu", str(path), "--role", "plant"]) == 0
     assert f"sha256: {actual}" in capsys.readouterr().out
+    assert main(["check-fmu", str(path), "--role", "plant", "--sha256", actual]) == 0
+    assert main(["check-fmu", str(path), "--role", "plant", "--sha256", "0" * 64]) == 1
+    assert "not the FMU that was asked for" in capsys.readouterr().out
+    assert main(["check-fmu", str(path), "--role", "plant", "--sha256", "abc"]) == 2
+    assert "expected 64 hex digits" in capsys.readouterr().err
 
 
 def test_a_scenario_can_require_the_fmus_checksum(tmp_path):

@@ -35,14 +35,14 @@ class Session:
     """One FMU file: its modelDescription and its one extraction."""
 
     def __init__(self, path: Path) -> None:
-        from fmpy import extract, read_model_description
+        from fmpy import read_model_description
 
         from orchestration import slaves
 
         self.path = Path(path)
         self.md = read_model_description(str(self.path))
         self.info = FmuInfo.from_model_description(self.md)
-        self.unzipdir = slaves._extracted(self.path, extract)  # registered: see the docstring
+        self.unzipdir = slaves._extracted(self.path)  # registered: see the docstring
         self.calls = 0
 
     def open(self, name: str) -> Instance:

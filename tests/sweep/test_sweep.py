@@ -183,7 +183,30 @@ BAD = [
     ("parameters:\n  controller.t_D: [0.1]\ntimeout: 0.0\n", "timeout", "> 0"),
     ("parameters:\n  controller.t_D: [0.1]\ncolour: red\n", "colour", "unknown key"),
     ("parameters: {}\n", "parameters", "at least one"),
+    (
+        "parameters:\n  controller.t_D: {range: [0.1, 0.2], n: 1000}\n"
+        "  controller.t_release: {range: [0.1, 0.2], n: 1000}\n",
+        "parameters",
+        "more than 100000",
+    ),
+    (
+        "sample: {method: lhs, n: 10000000, seed: 1}\n"
+        "parameters:\n  controller.t_D: {range: [0.1, 0.2]}\n",
+        "sample.n",
+        "out of range",
+    ),
+    ("description: 1e-3\nparameters:\n  controller.t_D: [0.1]\n", "description", "1.0e-3"),
 ]
+
+
+@pytest.mark.parametrize("name", ["../../escape", "a/b", "..", ""])
+def test_sweep_name_is_one_plain_name(tmp_path, name):
+    path = _write(
+        tmp_path, f"name: '{name}'\nbase: base.yaml\nparameters: {{controller.t_D: [0.1]}}\n"
+    )
+    with pytest.raises(ScenarioError) as err:
+        load_sweep(path)
+    assert "name" in err.value.where and "out/NAME" in err.value.message
 
 
 @pytest.mark.parametrize(("body", "where", "message"), BAD)
