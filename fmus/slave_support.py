@@ -149,54 +149,33 @@ class SafeSlave(Fmi2Slave):
     # pythonfmu's own getters go through a lambda and an isinstance per variable, and raise
     # (fmi2Fatal) on a bad value reference; these read the instance dict directly and refuse
     # a bad call instead. A refused get returns what it can read and NaN / 0 / False / "".
-    def get_real(self, vrs):
+    def _get(self, kind: str, vrs) -> list:
         if self._state in _READABLE:
             if self._state == INITIALIZATION_MODE:
                 self._calculate_initial_outputs()
-            d, names = self.__dict__, self._get_names["Real"]
+            d, names, convert = self.__dict__, self._get_names[kind], _CONVERT[kind]
             try:
-                return [float(d[names[vr]]) for vr in vrs]
+                return [convert(d[names[vr]]) for vr in vrs]
             except KeyError:
                 pass
-        return self._refused_get("Real", vrs)
+        return self._refused_get(kind, vrs)
+
+    def get_real(self, vrs):
+        return self._get("Real", vrs)
 
     def get_integer(self, vrs):
-        if self._state in _READABLE:
-            if self._state == INITIALIZATION_MODE:
-                self._calculate_initial_outputs()
-            d, names = self.__dict__, self._get_names["Integer"]
-            try:
-                return [int(d[names[vr]]) for vr in vrs]
-            except KeyError:
-                pass
-        return self._refused_get("Integer", vrs)
+        return self._get("Integer", vrs)
 
     def get_boolean(self, vrs):
-        if self._state in _READABLE:
-            if self._state == INITIALIZATION_MODE:
-                self._calculate_initial_outputs()
-            d, names = self.__dict__, self._get_names["Boolean"]
-            try:
-                return [bool(d[names[vr]]) for vr in vrs]
-            except KeyError:
-                pass
-        return self._refused_get("Boolean", vrs)
+        return self._get("Boolean", vrs)
 
     def get_string(self, vrs):
-        if self._state in _READABLE:
-            if self._state == INITIALIZATION_MODE:
-                self._calculate_initial_outputs()
-            d, names = self.__dict__, self._get_names["String"]
-            try:
-                return [str(d[names[vr]]) for vr in vrs]
-            except KeyError:
-                pass
-        return self._refused_get("String", vrs)
+        return self._get("String", vrs)
 
     # all or nothing: every name is looked up before any value is written, so a refused call
     # changes no value; in terminated and error nothing is settable, not even an empty list
-    def set_real(self, vrs, values):
-        names = self._settable["Real"].get(self._state)
+    def _set(self, kind: str, vrs, values) -> None:
+        names = self._settable[kind].get(self._state)
         if names is not None:
             try:
                 keys = [names[vr] for vr in vrs]
@@ -207,49 +186,19 @@ class SafeSlave(Fmi2Slave):
                 for key, value in zip(keys, values, strict=True):
                     d[key] = value
                 return
-        self._refuse_set("Real", vrs)
+        self._refuse_set(kind, vrs)
+
+    def set_real(self, vrs, values):
+        self._set("Real", vrs, values)
 
     def set_integer(self, vrs, values):
-        names = self._settable["Integer"].get(self._state)
-        if names is not None:
-            try:
-                keys = [names[vr] for vr in vrs]
-            except KeyError:
-                pass
-            else:
-                d = self.__dict__
-                for key, value in zip(keys, values, strict=True):
-                    d[key] = value
-                return
-        self._refuse_set("Integer", vrs)
+        self._set("Integer", vrs, values)
 
     def set_boolean(self, vrs, values):
-        names = self._settable["Boolean"].get(self._state)
-        if names is not None:
-            try:
-                keys = [names[vr] for vr in vrs]
-            except KeyError:
-                pass
-            else:
-                d = self.__dict__
-                for key, value in zip(keys, values, strict=True):
-                    d[key] = value
-                return
-        self._refuse_set("Boolean", vrs)
+        self._set("Boolean", vrs, values)
 
     def set_string(self, vrs, values):
-        names = self._settable["String"].get(self._state)
-        if names is not None:
-            try:
-                keys = [names[vr] for vr in vrs]
-            except KeyError:
-                pass
-            else:
-                d = self.__dict__
-                for key, value in zip(keys, values, strict=True):
-                    d[key] = value
-                return
-        self._refuse_set("String", vrs)
+        self._set("String", vrs, values)
 
     def _refuse_set(self, kind: str, vrs) -> None:
         if self._state not in self._settable[kind]:
