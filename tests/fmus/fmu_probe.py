@@ -13,6 +13,7 @@ ended up in sys.modules, so that a test can prove the FMU ran its own packed cop
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import sys
 
@@ -159,4 +160,11 @@ def run(spec):
 if __name__ == "__main__":
     with open(sys.argv[1]) as f:
         spec = json.load(f)
-    print(json.dumps(run(spec)))
+    print(json.dumps(run(spec)), flush=True)
+    # Leave without the interpreter's teardown, as every host of this project does
+    # (orchestration.slaves.exit_process): pythonfmu binaries sporadically corrupt the heap
+    # while an interpreter finalizes, after all work is done ("corrupted double-linked list",
+    # SIGABRT: 2 of the probes of one fresh-clone test run, 0 of 105 repeated probes). A crash
+    # before the result is printed still fails the test.
+    sys.stderr.flush()
+    os._exit(0)
