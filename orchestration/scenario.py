@@ -851,11 +851,18 @@ def _expectation(path: Path, k: int, raw: Any) -> Expectation:
     shift = node.get("shift", None)
     if shift is not None and (isinstance(shift, bool) or not isinstance(shift, int) or shift < 0):
         raise ScenarioError(node.where("shift"), f"expected a shift index >= 0, got {shift!r}")
+    lo, hi = bounds(node)
+    node.finish()
+    return Expectation(metric, shift, lo, hi)
+
+
+def bounds(node: _Node) -> tuple[float | None, float | None]:
+    """A node's `min` and `max` (either may be left out, not both): expectations, sweep
+    constraints."""
     lo = node.get("min", None)
     hi = node.get("max", None)
     lo = None if lo is None else _number(node.where("min"), lo)
     hi = None if hi is None else _number(node.where("max"), hi)
     if lo is None and hi is None:
         raise ScenarioError(node.where(), "give 'min', 'max' or both")
-    node.finish()
-    return Expectation(metric, shift, lo, hi)
+    return lo, hi

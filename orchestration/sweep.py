@@ -39,6 +39,7 @@ from .scenario import (
     _name,
     _Node,
     _number,
+    bounds,
     load,
     read_yaml,
     refuse_ambiguous,
@@ -208,12 +209,7 @@ def load_sweep(path: str | Path) -> Sweep:
         node = _Node(path, f"constraints[{k}]", raw)
         metric = node.string("metric")
         _check_metric(node.where("metric"), metric)
-        lo = node.get("min", None)
-        hi = node.get("max", None)
-        lo = None if lo is None else _number(node.where("min"), lo)
-        hi = None if hi is None else _number(node.where("max"), hi)
-        if lo is None and hi is None:
-            raise ScenarioError(node.where(), "give 'min', 'max' or both")
+        lo, hi = bounds(node)
         node.finish()
         constraints.append(Constraint(metric, lo, hi))
 

@@ -22,6 +22,7 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+from fuzz_counts import report_cases
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -34,18 +35,7 @@ CASES: Counter = Counter()
 @pytest.fixture(scope="module", autouse=True)
 def _report_cases(request):
     """Print the number of fuzz cases this module ran (and whether any test failed)."""
-    failed_before = request.session.testsfailed
-    yield
-    failed = request.session.testsfailed - failed_before
-    total = sum(v for k, v in CASES.items() if k.endswith(":cases"))
-    details = ", ".join(f"{k} {v}" for k, v in sorted(CASES.items()))
-    outcome = "no unexpected exception" if not failed else f"{failed} FAILED tests"
-    line = f"{Path(__file__).name}: {total} fuzz cases, {outcome} ({details})"
-    reporter = request.config.pluginmanager.get_plugin("terminalreporter")
-    capture = request.config.pluginmanager.get_plugin("capturemanager")
-    if reporter is not None and capture is not None:
-        with capture.global_and_fixture_disabled():
-            reporter.write_line("\n" + line)
+    yield from report_cases(request, CASES, __file__)
 
 
 @pytest.fixture(scope="module")
