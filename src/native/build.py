@@ -92,8 +92,9 @@ def library(component: str) -> Path:
             for name, text in headers.items():
                 (include / name).write_text(text)
             out = work / lib.name
-            cmd = [cc, *CFLAGS, "-shared", f"-I{include}", f"-I{INCLUDE}",
-                   f"-I{SOURCES[component]}", *map(str, sources), "-o", str(out), "-lm"]  # fmt: skip
+            folders = (include, INCLUDE, SOURCES[component])
+            cmd = [cc, *CFLAGS, "-shared", *(f"-I{f}" for f in folders), *map(str, sources),
+                   "-o", str(out), "-lm"]  # fmt: skip
             proc = subprocess.run(cmd, capture_output=True, text=True)
             if proc.returncode != 0:
                 raise NativeBuildError(

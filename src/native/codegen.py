@@ -39,13 +39,15 @@ class ParamField(NamedTuple):
 def _component(component: str):
     if component == "plant":
         from plant import ports
-        from plant.parameters import PlantParameters as params_class
+        from plant.parameters import PlantParameters
+
+        return ports, PlantParameters
     elif component == "controller":
         from controller import ports
-        from controller.parameters import ControllerParameters as params_class
-    else:
-        raise ValueError(f"unknown component {component!r}: expected 'plant' or 'controller'")
-    return ports, params_class
+        from controller.parameters import ControllerParameters
+
+        return ports, ControllerParameters
+    raise ValueError(f"unknown component {component!r}: expected 'plant' or 'controller'")
 
 
 def param_fields(component: str) -> tuple[ParamField, ...]:
