@@ -92,4 +92,28 @@ void camt_step_matrices(const CamtModeModel *m, double tau, CamtStepMatrices *ou
 void camt_advance_with_flows(const CamtStepMatrices *s, const double *z, double *z_out,
                              double *flows);
 
+
+/* The sleeve (plant/synchronizer.py SleeveState): position x [m] (0 = neutral, positive
+ * toward gear `side`), velocity [m/s], the gear it is toward (0 = none), cone locked / teeth
+ * meshed (0/1). The transmission is closed in gear `side` when meshed || cone_locked. */
+typedef struct {
+    double position, velocity;
+    int side, cone_locked, meshed;
+} CamtSleeve;
+
+/* A complete initial plant state (plant.PlantInitialState). */
+typedef struct {
+    double x[CAMT_N_STATES];
+    CamtSleeve sleeve;
+    double motor_voltage, road_grade;
+} CamtPlantInitial;
+
+/* plant/initial_state.py consistent_initial_state: gear 0 = neutral; has_torque = 0 solves
+ * for the torque that holds the speed (motor_torque=None); has_motor_speed = 0 takes the
+ * gear-1 synchronous speed in neutral (motor_speed=None). Errors as in Python. */
+CamtStatus camt_consistent_initial_state(const CamtPlantParams *p, int gear, double vehicle_speed,
+                                         int has_torque, double motor_torque, double road_grade,
+                                         int has_motor_speed, double motor_speed,
+                                         CamtPlantInitial *out, char *message);
+
 #endif /* CAMT_PLANT_MATH_H */
