@@ -51,14 +51,17 @@ def generated_headers() -> dict[str, str]:
     return {f"camt_{c}_ports.h": codegen.ports_header(c) for c in ("plant", "controller")}
 
 
-def source_files(component: str) -> list[Path]:
+def source_files(component: str, files: tuple[str, ...] | None = None) -> list[Path]:
+    """The C files of `component`'s core: all of its folder, or the named ones."""
     folder = SOURCES[component]
-    return sorted(folder.glob("*.c"))
+    if files is None:
+        return sorted(folder.glob("*.c"))
+    return [folder / name for name in files]
 
 
-def _digest(component: str, headers: dict[str, str], cc: str) -> str:
+def _digest(component: str, headers: dict[str, str], cc: str, files) -> str:
     h = hashlib.sha256()
-    h.update(" ".join((cc, *CFLAGS)).encode())
+    h.update(" ".join((cc, *CFLAGS, *(files or ()))).encode())
     for name in sorted(headers):
         h.update(name.encode() + b"\0" + headers[name].encode())
     for folder in (SOURCES[component], INCLUDE):
@@ -67,13 +70,17 @@ def _digest(component: str, headers: dict[str, str], cc: str) -> str:
     return h.hexdigest()[:16]
 
 
-def library(component: str) -> Path:
-    """Path of the compiled core library of `component`, compiling it if needed."""
+def library(component: str, files: tuple[str, ...] | None = None) -> Path:
+    """Path of the compiled core library of `component`, compiling it if needed.
+
+    `files` restricts the build to some of the component's C files (unit tests of one part
+    of a core); the default compiles them all.
+    """
     if component not in SOURCES:
         raise ValueError(f"unknown component {component!r}: expected one of {sorted(SOURCES)}")
     cc = compiler()
     headers = generated_headers()
-    target_dir = BUILD / f"{component}-{_digest(component, headers, cc)}"
+    target_dir = BUILD / f"{component}-{_digest(component, headers, cc, files)}"
     lib = target_dir / f"libcamt_{component}.so"
     if lib.exists():
         return lib
@@ -82,7 +89,7 @@ def library(component: str) -> Path:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if lib.exists():
             return lib
-        sources = source_files(component)
+        sources = source_files(component, files)
         if not sources:
             raise NativeBuildError(f"no C sources in {SOURCES[component]}")
         work = Path(tempfile.mkdtemp(prefix=f".{component}-", dir=BUILD))
