@@ -9,6 +9,8 @@
 #ifndef CAMT_PLANT_MATH_H
 #define CAMT_PLANT_MATH_H
 
+#include <stddef.h>
+
 #include "camt_common.h"
 #include "camt_plant_ports.h"
 
@@ -49,6 +51,10 @@ double camt_resistance_torque_slope(const CamtPlantParams *p, double speed, doub
 /* driveline.py */
 /* (T1, Ths_L, Ths_R, Tty_L, Tty_R) [N·m] */
 void camt_element_torques(const CamtPlantParams *p, const double *x, double out[5]);
+/* dx/dt of the 14-state model (driveline.derivatives); in the closed mode ω2 must be i ω3 */
+void camt_derivatives(const CamtPlantParams *p, const double *x, double voltage,
+                      double cone_torque, double road_torque, int closed, double ratio,
+                      double *dx);
 /* λ = −(Jeq T1 + i J2 R3)/(Jeq + i² J2) */
 double camt_coupling_torque(const CamtPlantParams *p, const double *x, double ratio);
 /* the z-space row r with r·z = coupling_torque(x) (discretization.row_of) */
@@ -115,5 +121,9 @@ CamtStatus camt_consistent_initial_state(const CamtPlantParams *p, int gear, dou
                                          int has_torque, double motor_torque, double road_grade,
                                          int has_motor_speed, double motor_speed,
                                          CamtPlantInitial *out, char *message);
+
+/* v as Python's repr(float) writes it (shortest round-trip digits, "1.0", "1e-05", "inf",
+ * "nan"), for messages that reproduce the Python implementation's f-strings ({x!r}, {x}). */
+void camt_format_double(char *buf, size_t n, double v);
 
 #endif /* CAMT_PLANT_MATH_H */
