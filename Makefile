@@ -10,7 +10,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup demo test lint format bench bench-sweep fmus paper fuzz clean
+.PHONY: setup demo test lint format bench bench-sweep fmus paper fuzz golden clean
 
 setup: $(STAMP)
 
@@ -63,5 +63,15 @@ fmus: $(STAMP)
 paper: $(STAMP)
 	$(PY) -m orchestration.paper --out report
 
+# Re-record the golden traces (tests/golden/data) from the code of COMMIT: every shipped
+# scenario through the monolithic backend. The default is 46c2e2d, the last pure-Python
+# implementation, which the C core must reproduce; review the diff before committing.
+COMMIT ?= 46c2e2d
+golden: $(STAMP)
+	rm -rf build/golden-tree && mkdir -p build/golden-tree
+	git archive $(COMMIT) | tar -x -C build/golden-tree
+	$(PY) tests/golden/make_golden.py --tree build/golden-tree --commit $(COMMIT)
+	rm -rf build/golden-tree
+
 clean:
-	rm -rf $(VENV) out report fmus/build .pytest_cache .ruff_cache
+	rm -rf $(VENV) out report fmus/build build .pytest_cache .ruff_cache
