@@ -14,13 +14,17 @@ STAMP  := $(VENV)/.installed
 
 setup: $(STAMP)
 
-# Re-install whenever the pins change. Debian packages that a dependency needs are installed
-# here too: libtbb12 for ecospy (the `ecos` CLI runs the FMUs as a non-Python host).
+# Re-install whenever the pins change. Debian packages the project needs are installed here
+# too (as root; one apt-get update): gcc for the C core and the native FMUs, valgrind for the
+# native-host memory check, libtbb12 for ecospy's `ecos` CLI (a non-Python FMI host).
+DEBIAN_NEEDS = $(if $(shell command -v cc),,gcc libc6-dev) \
+	$(if $(shell command -v valgrind),,valgrind) \
+	$(if $(shell ldconfig -p | grep libtbb.so.12),,libtbb12)
 $(STAMP): pyproject.toml
-	@if ! ldconfig -p | grep -q libtbb.so.12; then \
+	@if [ -n "$(strip $(DEBIAN_NEEDS))" ]; then \
 		if [ "$$(id -u)" = 0 ]; then \
-			apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libtbb12; \
-		else echo "note: install Debian's libtbb12 (as root) for the ecos tests"; fi; \
+			apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(DEBIAN_NEEDS); \
+		else echo "note: install Debian's $(DEBIAN_NEEDS) (as root)"; fi; \
 	fi
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
