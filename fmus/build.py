@@ -1,11 +1,18 @@
 """`make fmus`: build CamtPlant.fmu and ShiftController.fmu into fmus/build/.
 
-Each FMU is built by pythonfmu from its thin adapter, with the component's package and the
-shared slave support packed under module names unique to the FMU (`CamtPlant_plant`,
-`CamtPlant_support`, …): an FMU's `resources/` lands on the host's `sys.path` and modules are
-shared per interpreter, so two FMUs — or an FMU and the host — must never meet on a name.
-The modelDescription is then completed from the same port declaration
-(:mod:`fmus.model_description`) and checked with `fmpy validate`.
+Both are native FMI 2.0 co-simulation FMUs: the C core of the component (``src/<c>/native``),
+the FMI functions written once (``fmus/native/fmi2_functions.c`` over ``model.h``) and the
+component's glue (``fmus/native/<c>_model.c``), compiled into
+``binaries/linux64/<id>.so`` (-O2 -fPIC, hidden visibility: only the ``fmi2*`` functions are
+exported; linked against libc and libm only). The value-reference table and the
+modelDescription are generated from the port declaration at build time
+(:mod:`fmus.native_codegen`); ``sources/`` holds every C file and header the binary was
+compiled from (generated headers included), listed in the modelDescription's
+``SourceFiles`` and in ``sources/buildDescription.xml``, so that another platform compiles it
+(``fmpy.build.build_platform_binary``). Each FMU is checked with `fmpy validate`.
+
+:class:`FmuSpec` still builds a pythonfmu FMU from a Python adapter (the builder a test uses
+for a misbehaving Python controller; a template for users' own Python components).
 
     python -m fmus.build [--out fmus/build] [--only CamtPlant]
 """
@@ -13,15 +20,18 @@ The modelDescription is then completed from the same port declaration
 from __future__ import annotations
 
 import argparse
+import os
+import platform
 import re
 import shutil
+import subprocess
 import sys
 import tempfile
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import model_description
+from . import model_description, native_codegen
 
 ROOT = Path(__file__).resolve().parent.parent
 VERSION = "0.1.0"
@@ -47,18 +57,6 @@ class FmuSpec:
         return ROOT / "fmus" / f"{self.adapter_module}.py"
 
 
-SPECS = (
-    FmuSpec(
-        "CamtPlant",
-        "camt_plant",
-        "plant",
-        "ports",
-        exclude=("continuous_reference.py", "scripted_shift.py"),
-    ),
-    FmuSpec("ShiftController", "shift_controller", "controller", "ports", variable_step=False),
-)
-
-
 def _stage(spec: FmuSpec, stage: Path) -> Path:
     """Copy adapter, package and support under FMU-unique names; return the script path."""
     package = f"{spec.model}_{spec.package}"
@@ -79,8 +77,15 @@ def _stage(spec: FmuSpec, stage: Path) -> Path:
     return script
 
 
-def build(spec: FmuSpec, out: Path) -> Path:
-    """Build one FMU into `out`, complete its modelDescription, return its path."""
+def build(spec, out: Path) -> Path:
+    """Build one FMU (a NativeFmuSpec or a pythonfmu FmuSpec) into `out`; return its path."""
+    if isinstance(spec, NativeFmuSpec):
+        return build_native(spec, Path(out))
+    return build_python(spec, Path(out))
+
+
+def build_python(spec: FmuSpec, out: Path) -> Path:
+    """Build a pythonfmu FMU into `out`, complete its modelDescription, return its path."""
     from pythonfmu.builder import FmuBuilder
 
     out.mkdir(parents=True, exist_ok=True)
@@ -118,6 +123,184 @@ def _rewrite_model_description(fmu: Path, ports, spec: FmuSpec) -> None:
         for name, data in entries.items():
             z.writestr(name, data)
     tmp.replace(fmu)
+
+
+# ---------------------------------------------------------------------- native FMUs
+NATIVE = ROOT / "fmus" / "native"
+#: the FMI 2 headers (modelica/Reference-FMUs include/, 2-clause BSD) and the generic layer
+FMI_FILES = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+LAYER_FILES = ("fmi2_functions.c", "model.h")
+#: on top of camt_native's flags: export nothing but what the version script names
+FMU_CFLAGS = ("-fvisibility=hidden",)
+VERSION_SCRIPT = "{ global: fmi2*; local: *; };\n"
+#: what an unzip date in the archive is (the FMUs are byte-reproducible)
+_ZIP_DATE = (2024, 1, 1, 0, 0, 0)
+
+
+@dataclass(frozen=True)
+class NativeFmuSpec:
+    """A native FMU: a C core, its glue onto model.h, the generated tables."""
+
+    model: str  # model identifier
+    component: str  # "plant" | "controller" (the port declaration and the core)
+    description: str
+    glue: Path  # the file mapping model.h onto the core
+    core: Path | None = None  # the core's folder (default src/<component>/native)
+    #: canHandleVariableCommunicationStepSize: the controller is a sampled controller whose
+    #: gains and filters are discretized at its communication step, so it runs at one h
+    variable_step: bool = True
+    extra_sources: tuple[Path, ...] = field(default=())
+
+    @property
+    def core_dir(self) -> Path:
+        return self.core if self.core is not None else ROOT / "src" / self.component / "native"
+
+    @property
+    def codegen_component(self) -> native_codegen.Component:
+        return native_codegen.Component(self.component, self.model, self.description,
+                                        self.variable_step)  # fmt: skip
+
+
+NATIVE_SPECS = (
+    NativeFmuSpec(
+        "CamtPlant",
+        "plant",
+        "Clutchless AMT electric vehicle plant: DC-equivalent motor, 7-DOF driveline, "
+        "synchronizer-engaged 4-speed gearbox, road load (APVC 2015, PHYSICS.md)",
+        NATIVE / "plant_model.c",
+    ),
+    NativeFmuSpec(
+        "ShiftController",
+        "controller",
+        "Clutchless AMT shift controller: torque release, synchronizer disengagement, motor "
+        "speed synchronization, engagement, torque reinstatement (APVC 2015, PHYSICS.md)",
+        NATIVE / "controller_model.c",
+        variable_step=False,
+    ),
+)
+
+
+def native_sources(spec: NativeFmuSpec) -> dict[str, bytes]:
+    """{file name in sources/: content} of every hand-written file the FMU is compiled from,
+    and the port header camt_native generates (the value-reference table is added by the
+    build: it holds the GUID, which is a hash of these)."""
+    from camt_native import build as core_build
+    from camt_native import codegen
+
+    files: dict[str, bytes] = {}
+
+    def add(path: Path) -> None:
+        if path.name in files and files[path.name] != path.read_bytes():
+            raise RuntimeError(f"two different source files named {path.name} in {spec.model}")
+        files[path.name] = path.read_bytes()
+
+    for name in FMI_FILES:
+        add(NATIVE / "include" / name)
+    for name in LAYER_FILES:
+        add(NATIVE / name)
+    add(spec.glue)
+    for path in spec.extra_sources:
+        add(path)
+    add(core_build.INCLUDE / "camt_common.h")
+    for path in sorted(spec.core_dir.glob("*.[ch]")):
+        add(path)
+    files[f"camt_{spec.component}_ports.h"] = codegen.ports_header(spec.component).encode()
+    return files
+
+
+def source_files() -> list[Path]:
+    """Every file the project's FMUs are built from (what makes a built FMU stale): the
+    builder, the port declarations and parameter dataclasses, the cores, the FMI layer."""
+    files = [*ROOT.glob("fmus/*.py"), *NATIVE.glob("*.[ch]"), *NATIVE.glob("include/*.h")]
+    for spec in NATIVE_SPECS:
+        files += [*spec.core_dir.glob("*.[ch]"), ROOT / "src" / spec.component / "ports.py",
+                  ROOT / "src" / spec.component / "parameters.py"]  # fmt: skip
+    shared = ROOT / "src" / "native"
+    files += [*shared.glob("*.py"), *shared.glob("include/*.h")]
+    return sorted({f for f in files if f.is_file()})
+
+
+def platform_folder() -> tuple[str, str]:
+    """(FMI 2 binaries folder, shared library suffix) of this machine."""
+    system = platform.system()
+    if system == "Linux":
+        return "linux64", ".so"
+    if system == "Darwin":
+        return "darwin64", ".dylib"
+    raise RuntimeError(f"building native FMUs on {system} is not supported by fmus.build "
+                       "(compile sources/ with the FMU's buildDescription instead)")  # fmt: skip
+
+
+def compile_binary(sources: Path, c_files: list[str], model: str, out: Path) -> Path:
+    """Compile `c_files` of the folder `sources` into the FMU binary `out`."""
+    from camt_native import build as core_build
+
+    cc = core_build.compiler()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f"camt_{model}_link_") as tmp:
+        script = Path(tmp) / "exports.map"
+        script.write_text(VERSION_SCRIPT)
+        link = ["-shared"]
+        if platform.system() == "Linux":
+            link += [f"-Wl,--version-script={script}", "-Wl,-z,defs"]
+        cmd = [cc, *core_build.CFLAGS, *FMU_CFLAGS, f"-I{sources}",
+               *(str(sources / f) for f in c_files), *link, "-o", str(out), "-lm"]  # fmt: skip
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise core_build.NativeBuildError(
+            f"compiling {model} failed:\n{' '.join(cmd)}\n{proc.stderr}"
+        )
+    return out
+
+
+def build_native(spec: NativeFmuSpec, out: Path) -> Path:
+    """Build one native FMU into `out`; return its path."""
+    component = spec.codegen_component
+    sources = native_sources(spec)
+    guid = native_codegen.make_guid(component, VERSION, sources)
+    sources[f"camt_{spec.component}_fmu.h"] = native_codegen.variables_header(
+        component, guid
+    ).encode()
+    c_files = sorted(n for n in sources if n.endswith(".c"))
+    sources["buildDescription.xml"] = native_codegen.build_description_xml(component, c_files)
+    xml = native_codegen.model_description_xml(component, guid, VERSION, c_files)
+    folder, suffix = platform_folder()
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f"camt_{spec.model}_") as tmp:
+        stage = Path(tmp)
+        src = stage / "sources"
+        src.mkdir()
+        for name, data in sources.items():
+            (src / name).write_bytes(data)
+        binary = compile_binary(src, c_files, spec.model,
+                                stage / "binaries" / folder / f"{spec.model}{suffix}")  # fmt: skip
+        entries = {"modelDescription.xml": xml,
+                   f"binaries/{folder}/{binary.name}": binary.read_bytes()}  # fmt: skip
+        entries.update({f"sources/{name}": sources[name] for name in sorted(sources)})
+        fmu = out / f"{spec.model}.fmu"
+        tmp_fmu = out / f".{spec.model}.fmu.{os.getpid()}.tmp"
+        with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as z:
+            for name, data in entries.items():
+                info = zipfile.ZipInfo(name, _ZIP_DATE)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
+                z.writestr(info, data)
+        tmp_fmu.replace(fmu)
+    return fmu
+
+
+#: the pythonfmu FMUs of the components (until the native cores land)
+PYTHON_SPECS = (
+    FmuSpec(
+        "CamtPlant",
+        "camt_plant",
+        "plant",
+        "ports",
+        exclude=("continuous_reference.py", "scripted_shift.py"),
+    ),
+    FmuSpec("ShiftController", "shift_controller", "controller", "ports", variable_step=False),
+)
+SPECS = PYTHON_SPECS if os.environ.get("CAMT_NATIVE_FMUS") != "1" else NATIVE_SPECS
 
 
 def validate(fmu: Path) -> list[str]:

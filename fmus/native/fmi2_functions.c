@@ -1,0 +1,857 @@
+/* The FMI 2.0 co-simulation functions, written once for every component of the project over
+ * the generic model interface of model.h (the shape of modelica/Reference-FMUs'
+ * fmi2Functions.c + cosimulation.c; this is its own code).
+ *
+ * State machine (FMI 2.0.4 §4.2.4): instantiated → initializationMode → stepComplete →
+ * terminated, plus error (after any fmi2Error: left only by fmi2Reset or fmi2SetFMUstate)
+ * and fatal (memory is gone: every call but fmi2FreeInstance returns fmi2Fatal). A doStep
+ * never returns Pending, so there is no stepInProgress.
+ *
+ * Status rules:
+ *   - an illegal call or argument (wrong state, unknown or wrong-type value reference, a set
+ *     of an output or of a fixed parameter after initialization, a NULL array, bad
+ *     setupExperiment arguments, a foreign or corrupt FMU state) is refused: no effect,
+ *     fmi2Error, a message "<fmi2 function> refused in state <state>: <why>", the instance in
+ *     the error state;
+ *   - a doStep in stepComplete whose arguments or inputs the component cannot take (h, t not
+ *     continuing from the last point, past the stop time, an input the core rejects, a step
+ *     the core rolled back) is rejected: fmi2Discard, nothing computed, lastSuccessfulTime =
+ *     t, the instance still in stepComplete so that the master may retry (the project's
+ *     retry contract);
+ *   - fmi2Fatal only when memory is gone.
+ * Log text always reaches the logger as the argument of a "%s" format. */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "model.h"
+
+#define TIME_TOLERANCE 1e-9 /* relative to max(1, |t|): round-off of a running sum of h */
+#define STEP_RTOL 1e-9      /* an h within this of the run's first is the same h */
+#define REPR_SIZE 64
+#define LOG_SIZE (2 * CAMT_MESSAGE_SIZE + 512)
+
+typedef enum { INSTANTIATED, INITIALIZATION_MODE, STEP_COMPLETE, TERMINATED, ERROR, FATAL } State;
+static const char *const STATE_NAMES[] = {"instantiated", "initializationMode", "stepComplete",
+                                          "terminated", "error", "fatal"};
+static const char *const TYPE_NAMES[] = {"a Real", "an Integer", "a Boolean", "a String"};
+#define STRING_TYPE 3
+
+static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
+                                         "logStatusFatal", "logAll"};
+#define N_CATEGORIES ((int)(sizeof CATEGORIES / sizeof CATEGORIES[0]))
+
+/* The bookkeeping an FMU state saves besides the core's state (POD). */
+typedef struct {
+    int32_t state, setup_done, has_stop, model_ready, outputs_dirty, has_h;
+    double start_time, stop_time, time, h;
+    char failed[CAMT_MESSAGE_SIZE]; /* why the instance is in the error state */
+} Books;
+
+typedef struct {
+    const CamtModelClass *cls;
+    fmi2CallbackFunctions cb;
+    char *name;
+    int logging_on;
+    Books b;
+    double *inputs;  /* n_inputs */
+    double *outputs; /* n_outputs: the values a get returns */
+    void *params;    /* the parameter block */
+    void *model;     /* the core */
+    void *scratch;   /* state_size bytes: the core state for save/restore */
+    char message[CAMT_MESSAGE_SIZE];
+} Instance;
+
+/* ------------------------------------------------------------------ messages */
+
+/* Python's repr of a float (shortest round trip, "0.0", "1e-05", "nan", "inf"), so that
+ * messages read as the Python implementation's did. */
+static void repr(double x, char out[REPR_SIZE]) {
+    if (isnan(x)) { strcpy(out, "nan"); return; }
+    if (isinf(x)) { strcpy(out, x > 0 ? "inf" : "-inf"); return; }
+    if (x == 0.0) { strcpy(out, signbit(x) ? "-0.0" : "0.0"); return; }
+    int p;
+    char e[32];
+    for (p = 1; p <= 17; p++) {
+        snprintf(e, sizeof e, "%.*e", p - 1, x);
+        if (strtod(e, NULL) == x) break;
+    }
+    int exponent = atoi(strchr(e, 'e') + 1);
+    if (exponent >= -5 + 1 && exponent < 16) {
+        int decimals = p - 1 - exponent;
+        snprintf(out, REPR_SIZE, "%.*f", decimals > 0 ? decimals : 0, x);
+        if (!strchr(out, '.')) strcat(out, ".0");
+    } else {
+        char *mark = strchr(e, 'e');
+        int sign = exponent < 0;
+        int mag = sign ? -exponent : exponent;
+        *mark = '\0';
+        snprintf(out, REPR_SIZE, "%.30se%c%02d", e, sign ? '-' : '+', mag);
+    }
+}
+
+static void emit(Instance *inst, fmi2Status status, const char *category, const char *text) {
+    if (inst->cb.logger) inst->cb.logger(inst->cb.componentEnvironment, inst->name, status,
+                                         category, "%s", text);
+}
+
+static void log_status(Instance *inst, fmi2Status status, const char *fmt, ...) {
+    static const char *const cat[] = {"logAll", "logStatusWarning", "logStatusDiscard",
+                                      "logStatusError", "logStatusFatal", "logAll"};
+    char text[LOG_SIZE];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    emit(inst, status, cat[status <= fmi2Pending ? status : 0], text);
+}
+
+/* An illegal call: no effect, an Error message naming the call and the state, the error
+ * state. */
+static fmi2Status refuse(Instance *inst, const char *call, const char *fmt, ...) {
+    char why[LOG_SIZE];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(why, sizeof why, fmt, ap);
+    va_end(ap);
+    const char *state = STATE_NAMES[inst->b.state];
+    log_status(inst, fmi2Error, "%s refused in state %s: %s", call, state, why);
+    if (inst->b.state != ERROR) {
+        snprintf(inst->b.failed, sizeof inst->b.failed, "%s was refused in state %s: %.700s",
+                 call, state, why);
+        inst->b.state = ERROR;
+    }
+    return fmi2Error;
+}
+
+static fmi2Status fail(Instance *inst, const char *fmt, ...) {
+    char text[LOG_SIZE];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    log_status(inst, fmi2Error, "%s", text);
+    if (inst->b.state != ERROR) {
+        snprintf(inst->b.failed, sizeof inst->b.failed, "%.1000s", text);
+        inst->b.state = ERROR;
+    }
+    return fmi2Error;
+}
+
+static fmi2Status fatal(Instance *inst, const char *call, const char *what) {
+    log_status(inst, fmi2Fatal, "%s: out of memory (%s); the instance can only be freed", call,
+               what);
+    inst->b.state = FATAL;
+    return fmi2Fatal;
+}
+
+#define INSTANCE(call)                                                                        \
+    Instance *inst = (Instance *)c;                                                           \
+    if (!inst) return fmi2Error;                                                              \
+    if (inst->b.state == FATAL) return fmi2Fatal;                                             \
+    (void)(call)
+
+/* ------------------------------------------------------------------ instance */
+
+/* The host's memory functions; calloc/free when a host gives none (fmpy's FMU2Slave with
+ * callbacks of its own, for one, leaves them NULL). */
+static void *alloc(const fmi2CallbackFunctions *cb, size_t n) {
+    return cb->allocateMemory ? cb->allocateMemory(1, n ? n : 1) : calloc(1, n ? n : 1);
+}
+
+static void release(const fmi2CallbackFunctions *cb, void *p) {
+    if (cb->freeMemory) cb->freeMemory(p);
+    else free(p);
+}
+
+static void start_values(Instance *inst) {
+    const CamtModelClass *cls = inst->cls;
+    memset(&inst->b, 0, sizeof inst->b);
+    memset(inst->model, 0, cls->model_size);
+    memset(inst->params, 0, cls->params_size);
+    cls->default_params(inst->params);
+    for (int vr = 0; vr < cls->n_variables; vr++) {
+        const CamtVariable *v = &cls->variables[vr];
+        if (v->causality == CAMT_INPUT) inst->inputs[v->index] = v->start;
+        else if (v->causality == CAMT_OUTPUT) inst->outputs[v->index] = v->start;
+        else if (v->storage == CAMT_STORE_DOUBLE)
+            *(double *)((char *)inst->params + v->offset) = v->start;
+        else if (v->storage == CAMT_STORE_INT)
+            *(int *)((char *)inst->params + v->offset) = (int)v->start;
+    }
+    inst->b.state = INSTANTIATED;
+}
+
+static size_t round_up(size_t n) { return (n + 15) & ~(size_t)15; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    const CamtModelClass *cls = &camt_model_class;
+    (void)fmuResourceLocation;
+    (void)visible;
+    if (!functions) return NULL; /* no logger to say why */
+    const char *problem = NULL;
+    char text[512];
+    if (!instanceName || !instanceName[0]) problem = "instanceName must be a non-empty string";
+    else if (fmuType != fmi2CoSimulation)
+        problem = "this FMU implements co-simulation only (fmuType must be fmi2CoSimulation)";
+    else if (!fmuGUID || strcmp(fmuGUID, cls->guid) != 0) {
+        snprintf(text, sizeof text,
+                 "fmuGUID %.100s%s%s does not match this FMU's %s (a modelDescription.xml of "
+                 "another build?)", fmuGUID ? "'" : "", fmuGUID ? fmuGUID : "NULL",
+                 fmuGUID ? "'" : "", cls->guid);
+        problem = text;
+    }
+    if (problem) {
+        if (functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName ? instanceName : "",
+                              fmi2Error, "logStatusError", "fmi2Instantiate: %s", problem);
+        return NULL;
+    }
+    size_t name_size = strlen(instanceName) + 1;
+    size_t sizes[] = {sizeof(Instance), sizeof(double) * (size_t)(cls->n_inputs ? cls->n_inputs : 1),
+                      sizeof(double) * (size_t)(cls->n_outputs ? cls->n_outputs : 1),
+                      cls->params_size, cls->model_size, cls->state_size, name_size};
+    size_t total = 0;
+    for (size_t k = 0; k < sizeof sizes / sizeof sizes[0]; k++) total += round_up(sizes[k]);
+    char *block = alloc(functions, total);
+    if (!block) {
+        if (functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal,
+                              "logStatusFatal", "%s", "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    memset(block, 0, total);
+    Instance *inst = (Instance *)block;
+    char *p = block + round_up(sizes[0]);
+    inst->inputs = (double *)p, p += round_up(sizes[1]);
+    inst->outputs = (double *)p, p += round_up(sizes[2]);
+    inst->params = p, p += round_up(sizes[3]);
+    inst->model = p, p += round_up(sizes[4]);
+    inst->scratch = p, p += round_up(sizes[5]);
+    inst->name = p;
+    memcpy(inst->name, instanceName, name_size);
+    inst->cls = cls;
+    inst->cb = *functions;
+    inst->logging_on = loggingOn != fmi2False;
+    start_values(inst);
+    return inst;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    Instance *inst = (Instance *)c;
+    if (!inst) return;
+    fmi2CallbackFunctions cb = inst->cb;
+    release(&cb, inst);
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    INSTANCE(0);
+    const char *call = "fmi2SetDebugLogging";
+    if (nCategories > 0 && !categories) return refuse(inst, call, "categories is NULL");
+    for (size_t k = 0; k < nCategories; k++) {
+        int known = 0;
+        for (int j = 0; j < N_CATEGORIES; j++)
+            known |= categories[k] && strcmp(categories[k], CATEGORIES[j]) == 0;
+        if (!known)
+            return refuse(inst, call, "'%.200s' is not a log category of this FMU (its "
+                          "categories: logStatusWarning, logStatusDiscard, logStatusError, "
+                          "logStatusFatal, logAll)", categories[k] ? categories[k] : "NULL");
+    }
+    inst->logging_on = loggingOn != fmi2False;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ initialization */
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    INSTANCE(0);
+    const char *call = "fmi2SetupExperiment";
+    char a[REPR_SIZE], b[REPR_SIZE];
+    if (inst->b.state != INSTANTIATED)
+        return refuse(inst, call, "allowed only in state instantiated, before initialization");
+    if (!isfinite(startTime)) {
+        repr(startTime, a);
+        return refuse(inst, call, "startTime = %s s is not a finite number", a);
+    }
+    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)) {
+        repr(stopTime, a), repr(startTime, b);
+        return refuse(inst, call, "stopTime = %s s is not a finite number >= startTime = %s s",
+                      a, b);
+    }
+    if (toleranceDefined && !(isfinite(tolerance) && tolerance > 0.0)) {
+        repr(tolerance, a);
+        return refuse(inst, call, "tolerance = %s is not a finite number > 0", a);
+    }
+    inst->b.start_time = startTime;
+    inst->b.has_stop = stopTimeDefined != fmi2False;
+    inst->b.stop_time = stopTimeDefined ? stopTime : 0.0;
+    inst->b.setup_done = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    INSTANCE(0);
+    const char *call = "fmi2EnterInitializationMode";
+    if (inst->b.state != INSTANTIATED) return refuse(inst, call, "allowed only in state instantiated");
+    if (!inst->b.setup_done)
+        return refuse(inst, call, "fmi2SetupExperiment was not called (FMI 2.0 requires it first)");
+    inst->b.state = INITIALIZATION_MODE;
+    inst->b.outputs_dirty = 1;
+    return fmi2OK;
+}
+
+/* The outputs in initialization mode from the parameters and inputs set so far (FMI 2.0
+ * InitialUnknowns): what masters with an initialization pass read. A model that cannot be
+ * built yet keeps its outputs; the error, if it stays, is exitInitializationMode's. */
+static void initial_outputs(Instance *inst) {
+    const CamtModelClass *cls = inst->cls;
+    inst->b.outputs_dirty = 0;
+    if (cls->setup(inst->model, inst->params, inst->inputs, inst->b.start_time, 0,
+                   inst->message) == CAMT_OK) {
+        memcpy(inst->outputs, cls->outputs(inst->model), sizeof(double) * (size_t)cls->n_outputs);
+        inst->b.model_ready = 1;
+    }
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    INSTANCE(0);
+    const CamtModelClass *cls = inst->cls;
+    if (inst->b.state != INITIALIZATION_MODE)
+        return refuse(inst, "fmi2ExitInitializationMode", "allowed only in state initializationMode");
+    inst->b.model_ready = 0;
+    if (cls->setup(inst->model, inst->params, inst->inputs, inst->b.start_time, 0,
+                   inst->message) != CAMT_OK)
+        return fail(inst, "fmi2ExitInitializationMode: initialization failed: %s", inst->message);
+    memcpy(inst->outputs, cls->outputs(inst->model), sizeof(double) * (size_t)cls->n_outputs);
+    inst->b.model_ready = 1;
+    inst->b.outputs_dirty = 0;
+    inst->b.time = inst->b.start_time;
+    inst->b.has_h = 0;
+    inst->b.state = STEP_COMPLETE;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    INSTANCE(0);
+    if (inst->b.state != STEP_COMPLETE)
+        return refuse(inst, "fmi2Terminate", "allowed only in state stepComplete");
+    inst->b.state = TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    INSTANCE(0);
+    start_values(inst);
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ get and set */
+
+static int readable(const Instance *inst) {
+    State s = (State)inst->b.state;
+    return s == INITIALIZATION_MODE || s == STEP_COMPLETE || s == TERMINATED || s == ERROR;
+}
+
+static double value_of(const Instance *inst, const CamtVariable *v) {
+    if (v->causality == CAMT_INPUT) return inst->inputs[v->index];
+    if (v->causality == CAMT_OUTPUT) return inst->outputs[v->index];
+    if (v->storage == CAMT_STORE_DOUBLE) return *(const double *)((const char *)inst->params + v->offset);
+    return (double)*(const int *)((const char *)inst->params + v->offset);
+}
+
+/* What a refused get returns for a value reference it cannot read: NaN / 0 / false / "". */
+static const CamtVariable *lookup(const Instance *inst, fmi2ValueReference vr, int type) {
+    if (vr >= (fmi2ValueReference)inst->cls->n_variables) return NULL;
+    const CamtVariable *v = &inst->cls->variables[vr];
+    return v->type == type ? v : NULL;
+}
+
+static void describe_bad_vr(const Instance *inst, fmi2ValueReference vr, int type, char *out,
+                            size_t n) {
+    if (vr >= (fmi2ValueReference)inst->cls->n_variables) {
+        snprintf(out, n, "value reference %u is not a variable of this FMU", (unsigned)vr);
+        return;
+    }
+    const CamtVariable *v = &inst->cls->variables[vr];
+    snprintf(out, n, "variable '%s' (vr %u) is %s, not %s", v->name, (unsigned)vr,
+             TYPE_NAMES[v->type], TYPE_NAMES[type]);
+}
+
+/* A get that cannot be done is refused; it still returns what it can read, and NaN / 0 /
+ * false / "" for the rest. */
+#define GET_VALUES(TYPE, CALL, CONVERT, FILL)                                                 \
+    INSTANCE(0);                                                                              \
+    if (nvr > 0 && (!vr || !value))                                                           \
+        return refuse(inst, CALL, "%s is NULL with nvr = %zu", !vr ? "vr" : "value", nvr);    \
+    int ok = readable(inst);                                                                  \
+    if (ok && inst->b.state == INITIALIZATION_MODE && inst->b.outputs_dirty)                  \
+        initial_outputs(inst);                                                                \
+    size_t bad = nvr;                                                                         \
+    for (size_t k = 0; k < nvr; k++) {                                                        \
+        const CamtVariable *v = lookup(inst, vr[k], TYPE);                                    \
+        if (v) {                                                                              \
+            double x = value_of(inst, v);                                                     \
+            value[k] = CONVERT(x);                                                            \
+        } else {                                                                              \
+            value[k] = FILL;                                                                  \
+            if (bad == nvr) bad = k;                                                          \
+        }                                                                                     \
+    }                                                                                         \
+    if (!ok) return refuse(inst, CALL, "variables can be read from initializationMode on");   \
+    if (bad < nvr) {                                                                          \
+        char why[300];                                                                        \
+        describe_bad_vr(inst, vr[bad], TYPE, why, sizeof why);                                \
+        return refuse(inst, CALL, "%s", why);                                                 \
+    }                                                                                         \
+    return fmi2OK
+
+#define TO_REAL(x) (x)
+#define TO_INTEGER(x) ((fmi2Integer)(x))
+#define TO_BOOLEAN(x) ((x) != 0.0 ? fmi2True : fmi2False)
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    GET_VALUES(CAMT_REAL, "fmi2GetReal", TO_REAL, NAN);
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+    GET_VALUES(CAMT_INTEGER, "fmi2GetInteger", TO_INTEGER, 0);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    GET_VALUES(CAMT_BOOLEAN, "fmi2GetBoolean", TO_BOOLEAN, fmi2False);
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[]) {
+    INSTANCE(0);
+    const char *call = "fmi2GetString";
+    if (nvr > 0 && (!vr || !value)) return refuse(inst, call, "%s is NULL with nvr = %zu",
+                                                  !vr ? "vr" : "value", nvr);
+    for (size_t k = 0; k < nvr; k++) value[k] = "";
+    if (!readable(inst)) return refuse(inst, call, "variables can be read from initializationMode on");
+    if (nvr > 0) {
+        char why[300];
+        describe_bad_vr(inst, vr[0], STRING_TYPE, why, sizeof why);
+        return refuse(inst, call, "%s", why);
+    }
+    return fmi2OK;
+}
+
+/* Whether variable v may be set now; if not, why (into `why`). */
+static int settable(const Instance *inst, const CamtVariable *v, fmi2ValueReference vr,
+                    char *why, size_t n) {
+    State s = (State)inst->b.state;
+    if (v->causality == CAMT_OUTPUT) {
+        snprintf(why, n, "variable '%s' (vr %u) is an output: outputs are computed by the FMU",
+                 v->name, (unsigned)vr);
+        return 0;
+    }
+    if (v->causality == CAMT_INPUT || v->variability == CAMT_TUNABLE) return 1;
+    if (s == INSTANTIATED || s == INITIALIZATION_MODE) return 1;
+    snprintf(why, n, "variable '%s' (vr %u) is a fixed parameter and can only be set in "
+             "instantiated or initializationMode, before fmi2ExitInitializationMode", v->name,
+             (unsigned)vr);
+    return 0;
+}
+
+static void store(Instance *inst, const CamtVariable *v, double x) {
+    if (v->causality == CAMT_INPUT) inst->inputs[v->index] = x;
+    else if (v->storage == CAMT_STORE_DOUBLE) *(double *)((char *)inst->params + v->offset) = x;
+    else *(int *)((char *)inst->params + v->offset) = (int)x;
+}
+
+/* All or nothing: every value reference is checked before any value is written. */
+#define SET_VALUES(TYPE, CALL, CONVERT)                                                       \
+    INSTANCE(0);                                                                              \
+    State s = (State)inst->b.state;                                                           \
+    if (s != INSTANTIATED && s != INITIALIZATION_MODE && s != STEP_COMPLETE)                  \
+        return refuse(inst, CALL, "no variable can be set in state %s", STATE_NAMES[s]);      \
+    if (nvr > 0 && (!vr || !value))                                                           \
+        return refuse(inst, CALL, "%s is NULL with nvr = %zu", !vr ? "vr" : "value", nvr);    \
+    char why[400];                                                                            \
+    for (size_t k = 0; k < nvr; k++) {                                                        \
+        const CamtVariable *v = lookup(inst, vr[k], TYPE);                                    \
+        if (!v) {                                                                             \
+            describe_bad_vr(inst, vr[k], TYPE, why, sizeof why);                              \
+            return refuse(inst, CALL, "%s", why);                                             \
+        }                                                                                     \
+        if (!settable(inst, v, vr[k], why, sizeof why)) return refuse(inst, CALL, "%s", why); \
+    }                                                                                         \
+    for (size_t k = 0; k < nvr; k++)                                                          \
+        store(inst, &inst->cls->variables[vr[k]], CONVERT(value[k]));                         \
+    if (nvr > 0 && s == INITIALIZATION_MODE) inst->b.outputs_dirty = 1;                       \
+    return fmi2OK
+
+#define AS_REAL(x) (x)
+#define AS_INTEGER(x) ((double)(x))
+#define AS_BOOLEAN(x) ((x) != fmi2False ? 1.0 : 0.0)
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    SET_VALUES(CAMT_REAL, "fmi2SetReal", AS_REAL);
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[]) {
+    SET_VALUES(CAMT_INTEGER, "fmi2SetInteger", AS_INTEGER);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[]) {
+    SET_VALUES(CAMT_BOOLEAN, "fmi2SetBoolean", AS_BOOLEAN);
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[]) {
+    INSTANCE(0);
+    const char *call = "fmi2SetString";
+    State s = (State)inst->b.state;
+    if (s != INSTANTIATED && s != INITIALIZATION_MODE && s != STEP_COMPLETE)
+        return refuse(inst, call, "no variable can be set in state %s", STATE_NAMES[s]);
+    if (nvr > 0 && (!vr || !value))
+        return refuse(inst, call, "%s is NULL with nvr = %zu", !vr ? "vr" : "value", nvr);
+    if (nvr > 0) {
+        char why[300];
+        describe_bad_vr(inst, vr[0], STRING_TYPE, why, sizeof why);
+        return refuse(inst, call, "%s", why);
+    }
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ stepping */
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    INSTANCE(0);
+    const CamtModelClass *cls = inst->cls;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    char a[REPR_SIZE], b[REPR_SIZE];
+    if (inst->b.state != STEP_COMPLETE) {
+        if (inst->b.state == ERROR)
+            return refuse(inst, "fmi2DoStep", "the instance failed earlier (%s)", inst->b.failed);
+        if (inst->b.state == TERMINATED)
+            return refuse(inst, "fmi2DoStep",
+                          "the instance was terminated (fmi2Reset it to simulate again)");
+        return refuse(inst, "fmi2DoStep",
+                      "allowed only in state stepComplete, after fmi2ExitInitializationMode");
+    }
+    repr(t, a);
+    const char *why = NULL;
+    char text[CAMT_MESSAGE_SIZE + 200];
+    double last = inst->b.time;
+    if (!(isfinite(h) && h > 0.0)) {
+        repr(h, b);
+        snprintf(text, sizeof text, "communication step size h = %s s must be finite and > 0", b);
+        why = text;
+    } else if (!isfinite(t)) {
+        snprintf(text, sizeof text, "communication point t = %s s is not finite", a);
+        why = text;
+    } else if (fabs(t - last) > TIME_TOLERANCE * fmax(1.0, fabs(last))) {
+        repr(last, b);
+        snprintf(text, sizeof text, "communication point t = %s s does not continue from the "
+                 "last one, t = %s s", a, b);
+        why = text;
+    } else if (inst->b.has_stop &&
+               t + h > inst->b.stop_time + TIME_TOLERANCE * fmax(1.0, fabs(inst->b.stop_time))) {
+        char e[REPR_SIZE];
+        repr(t + h, b), repr(inst->b.stop_time, e);
+        snprintf(text, sizeof text, "step to t = %s s goes past the stop time %s s", b, e);
+        why = text;
+    } else if (!cls->variable_step && inst->b.has_h && h != inst->b.h &&
+               fabs(h - inst->b.h) > STEP_RTOL * inst->b.h) {
+        char e[REPR_SIZE];
+        repr(h, b), repr(inst->b.h, e);
+        snprintf(text, sizeof text, "communication step size h = %s s differs from this run's "
+                 "h = %s s: %s runs at one communication step size (its loops are discretized "
+                 "at h; canHandleVariableCommunicationStepSize = false)", b, e,
+                 cls->model_identifier);
+        why = text;
+    } else if (cls->do_step(inst->model, t, h, inst->inputs, inst->message) != CAMT_OK) {
+        why = inst->message;
+    }
+    if (why) {
+        log_status(inst, fmi2Discard, "fmi2DoStep at t = %s s rejected: %s", a, why);
+        return fmi2Discard;
+    }
+    memcpy(inst->outputs, cls->outputs(inst->model), sizeof(double) * (size_t)cls->n_outputs);
+    inst->b.time = t + h;
+    if (!inst->b.has_h) inst->b.h = h, inst->b.has_h = 1;
+    const char *warning = cls->warning ? cls->warning(inst->model) : NULL;
+    if (warning && warning[0]) {
+        log_status(inst, fmi2Warning, "fmi2DoStep at t = %s s: %s", a, warning);
+        return fmi2Warning;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    INSTANCE(0);
+    return refuse(inst, "fmi2CancelStep", "no step is in progress (fmi2DoStep never returns "
+                  "fmi2Pending here)");
+}
+
+static fmi2Status inquiry(Instance *inst, const char *call, fmi2StatusKind s) {
+    if (inst->b.state == INSTANTIATED || inst->b.state == INITIALIZATION_MODE)
+        return refuse(inst, call, "status inquiries are for a co-simulation under way");
+    log_status(inst, fmi2Discard, "%s: status kind %d is not provided by this FMU (it never "
+               "returns fmi2Pending)", call, (int)s);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    INSTANCE(0);
+    (void)value;
+    return inquiry(inst, "fmi2GetStatus", s);
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    INSTANCE(0);
+    if (s == fmi2LastSuccessfulTime && inst->b.state != INSTANTIATED &&
+        inst->b.state != INITIALIZATION_MODE) {
+        if (!value) return refuse(inst, "fmi2GetRealStatus", "value is NULL");
+        *value = inst->b.time;
+        return fmi2OK;
+    }
+    return inquiry(inst, "fmi2GetRealStatus", s);
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    INSTANCE(0);
+    (void)value;
+    return inquiry(inst, "fmi2GetIntegerStatus", s);
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    INSTANCE(0);
+    if (s == fmi2Terminated && inst->b.state != INSTANTIATED &&
+        inst->b.state != INITIALIZATION_MODE) {
+        if (!value) return refuse(inst, "fmi2GetBooleanStatus", "value is NULL");
+        *value = fmi2False; /* the FMU never asks to end the simulation */
+        return fmi2OK;
+    }
+    return inquiry(inst, "fmi2GetBooleanStatus", s);
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    INSTANCE(0);
+    (void)value;
+    return inquiry(inst, "fmi2GetStringStatus", s);
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    INSTANCE(0);
+    (void)vr, (void)nvr, (void)order, (void)value;
+    return refuse(inst, "fmi2SetRealInputDerivatives",
+                  "canInterpolateInputs is false: this FMU takes no input derivatives");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[]) {
+    INSTANCE(0);
+    (void)vr, (void)nvr, (void)order, (void)value;
+    return refuse(inst, "fmi2GetRealOutputDerivatives",
+                  "maxOutputDerivativeOrder is 0: this FMU provides no output derivatives");
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[]) {
+    INSTANCE(0);
+    (void)vUnknown, (void)nUnknown, (void)vKnown, (void)nKnown, (void)dvKnown, (void)dvUnknown;
+    return refuse(inst, "fmi2GetDirectionalDerivative",
+                  "providesDirectionalDerivative is false");
+}
+
+/* ------------------------------------------------------------------ FMU state
+ * An FMU state is its own serialized image: a versioned header (magic, format version, byte
+ * order mark, GUID, the size of each section), the bookkeeping, inputs, outputs, the parameter
+ * block and the core's state. fmi2GetFMUstate writes it into memory from the host's
+ * allocator; fmi2SerializeFMUstate copies it; fmi2DeSerializeFMUstate checks a blob and copies
+ * it into a new FMU state; fmi2SetFMUstate checks and applies it. */
+
+#define STATE_MAGIC "CAMTFMU\x01"
+#define STATE_VERSION 1u
+#define BYTE_ORDER_MARK 0x01020304u
+
+typedef struct {
+    char magic[8];
+    uint32_t version, byte_order;
+    char guid[64];
+    uint64_t books, inputs, outputs, params, core, total;
+} StateHeader;
+
+static size_t state_bytes(const CamtModelClass *cls) {
+    return sizeof(StateHeader) + sizeof(Books) + sizeof(double) * (size_t)cls->n_inputs +
+           sizeof(double) * (size_t)cls->n_outputs + cls->params_size + cls->state_size;
+}
+
+static void expected_header(const CamtModelClass *cls, StateHeader *h) {
+    memset(h, 0, sizeof *h);
+    memcpy(h->magic, STATE_MAGIC, 8);
+    h->version = STATE_VERSION;
+    h->byte_order = BYTE_ORDER_MARK;
+    snprintf(h->guid, sizeof h->guid, "%s", cls->guid);
+    h->books = sizeof(Books);
+    h->inputs = sizeof(double) * (uint64_t)cls->n_inputs;
+    h->outputs = sizeof(double) * (uint64_t)cls->n_outputs;
+    h->params = cls->params_size;
+    h->core = cls->state_size;
+    h->total = state_bytes(cls);
+}
+
+/* Why `blob` (of `size` bytes) is not a state of this FMU, or NULL. */
+static const char *state_problem(const CamtModelClass *cls, const char *blob, size_t size) {
+    StateHeader want, got;
+    expected_header(cls, &want);
+    if (size < sizeof got) return "the FMU state is too short to be a state of this FMU";
+    memcpy(&got, blob, sizeof got);
+    if (memcmp(got.magic, want.magic, 8) != 0) return "not an FMU state of this project's FMUs";
+    if (got.version != want.version) return "the FMU state was saved by another format version";
+    if (got.byte_order != want.byte_order) return "the FMU state was saved on another platform";
+    if (memcmp(got.guid, want.guid, sizeof got.guid) != 0)
+        return "the FMU state belongs to another FMU (its GUID differs)";
+    if (memcmp(&got, &want, sizeof got) != 0 || size != want.total)
+        return "the FMU state's layout differs from this FMU's";
+    Books b;
+    memcpy(&b, blob + sizeof got, sizeof b);
+    if (b.state < INSTANTIATED || b.state > ERROR || !memchr(b.failed, 0, sizeof b.failed))
+        return "the FMU state is corrupt";
+    return NULL;
+}
+
+static void write_state(const Instance *inst, char *blob) {
+    const CamtModelClass *cls = inst->cls;
+    StateHeader h;
+    expected_header(cls, &h);
+    char *p = blob;
+    memcpy(p, &h, sizeof h), p += sizeof h;
+    memcpy(p, &inst->b, sizeof inst->b), p += sizeof inst->b;
+    memcpy(p, inst->inputs, h.inputs), p += h.inputs;
+    memcpy(p, inst->outputs, h.outputs), p += h.outputs;
+    memcpy(p, inst->params, h.params), p += h.params;
+    if (inst->b.model_ready) cls->save(inst->model, p);
+    else memset(p, 0, h.core);
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    INSTANCE(0);
+    if (!FMUstate) return refuse(inst, "fmi2GetFMUstate", "FMUstate is NULL");
+    size_t n = state_bytes(inst->cls);
+    char *blob = *FMUstate;
+    if (blob && state_problem(inst->cls, blob, n)) blob = NULL; /* not ours: a new one */
+    if (!blob) {
+        blob = alloc(&inst->cb, n);
+        if (!blob) return fatal(inst, "fmi2GetFMUstate", "no memory for the FMU state");
+    }
+    write_state(inst, blob);
+    *FMUstate = blob;
+    return fmi2OK;
+}
+
+static fmi2Status apply_state(Instance *inst, const char *blob, const char *call) {
+    const CamtModelClass *cls = inst->cls;
+    const char *problem = state_problem(cls, blob, state_bytes(cls));
+    if (problem) return refuse(inst, call, "%s", problem);
+    const char *p = blob + sizeof(StateHeader);
+    Books b;
+    memcpy(&b, p, sizeof b), p += sizeof b;
+    const char *inputs = p;
+    p += sizeof(double) * (size_t)cls->n_inputs;
+    const char *outputs = p;
+    p += sizeof(double) * (size_t)cls->n_outputs;
+    const char *params = p;
+    p += cls->params_size;
+    if (b.model_ready) {
+        /* the model is rebuilt from the saved parameters, then given the saved state */
+        if (cls->setup(inst->model, params, (const double *)inputs, b.start_time, 1,
+                       inst->message) != CAMT_OK ||
+            cls->restore(inst->model, p, inst->message) != CAMT_OK) {
+            inst->b.model_ready = 0;
+            return fail(inst, "%s: the saved state could not be restored: %s", call, inst->message);
+        }
+    } else {
+        memset(inst->model, 0, cls->model_size);
+    }
+    memcpy(inst->inputs, inputs, sizeof(double) * (size_t)cls->n_inputs);
+    memcpy(inst->outputs, outputs, sizeof(double) * (size_t)cls->n_outputs);
+    memcpy(inst->params, params, cls->params_size);
+    inst->b = b;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    INSTANCE(0);
+    if (!FMUstate) return refuse(inst, "fmi2SetFMUstate", "FMUstate is NULL");
+    return apply_state(inst, FMUstate, "fmi2SetFMUstate");
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    INSTANCE(0);
+    if (!FMUstate) return refuse(inst, "fmi2FreeFMUstate", "FMUstate is NULL");
+    if (*FMUstate) release(&inst->cb, *FMUstate);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    INSTANCE(0);
+    const char *call = "fmi2SerializedFMUstateSize";
+    if (!FMUstate || !size) return refuse(inst, call, "%s is NULL", !FMUstate ? "FMUstate" : "size");
+    size_t n = state_bytes(inst->cls);
+    const char *problem = state_problem(inst->cls, FMUstate, n);
+    if (problem) return refuse(inst, call, "%s", problem);
+    *size = n;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
+                                 size_t size) {
+    INSTANCE(0);
+    const char *call = "fmi2SerializeFMUstate";
+    if (!FMUstate || !serializedState)
+        return refuse(inst, call, "%s is NULL", !FMUstate ? "FMUstate" : "serializedState");
+    size_t n = state_bytes(inst->cls);
+    const char *problem = state_problem(inst->cls, FMUstate, n);
+    if (problem) return refuse(inst, call, "%s", problem);
+    if (size < n)
+        return refuse(inst, call, "size = %zu bytes is less than the serialized size, %zu bytes",
+                      size, n);
+    memcpy(serializedState, FMUstate, n);
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    INSTANCE(0);
+    const char *call = "fmi2DeSerializeFMUstate";
+    if (!serializedState || !FMUstate)
+        return refuse(inst, call, "%s is NULL", !serializedState ? "serializedState" : "FMUstate");
+    size_t n = state_bytes(inst->cls);
+    const char *problem = state_problem(inst->cls, serializedState, size);
+    if (problem) return refuse(inst, call, "%s", problem);
+    char *blob = alloc(&inst->cb, n);
+    if (!blob) return fatal(inst, call, "no memory for the FMU state");
+    memcpy(blob, serializedState, n);
+    *FMUstate = blob;
+    return fmi2OK;
+}
