@@ -1,0 +1,1155 @@
+/* The plant's step: sub-steps between located events (plant/plant.py), the sleeve servos
+ * and regimes (plant/synchronizer.py), validation with the Python implementation's
+ * messages. Follows the Python code statement by statement so that the traces agree to
+ * round-off; the caches (resolution of a quiet step, matrices of the communication step)
+ * reuse exactly what a fresh computation would give. */
+#include "plant.h"
+
+#include <float.h>
+#include <math.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* y with 1 − (1 + y)e^(−y) = 0.95: a critically damped servo covers 95 % of a step in y/ω_n */
+#define Y95 4.743864518390813
+#define HALF_PI 1.5707963267948966
+
+enum { V_IN = CAMT_PLANT_IN_MOTOR_VOLTAGE, GEAR_IN = CAMT_PLANT_IN_GEAR_SELECT,
+       FORCE_IN = CAMT_PLANT_IN_SLEEVE_FORCE, GRADE_IN = CAMT_PLANT_IN_ROAD_GRADE };
+
+/* repr of an integer-valued double as Python prints an int, else as a float */
+static void repr_number(double value, char *out, size_t size)
+{
+    if (isfinite(value) && value == floor(value) && fabs(value) < 9.007199254740992e15)
+        snprintf(out, size, "%.0f", value);
+    else
+        camt_format_double(out, size, value);
+}
+
+#define R(name, value) char name[40]; camt_format_double(name, sizeof name, (value))
+
+/* ------------------------------------------------------------------ layout helpers */
+
+size_t camt_plant_sizeof(void) { return sizeof(CamtPlant); }
+size_t camt_plant_state_sizeof(void) { return sizeof(CamtPlantState); }
+
+int camt_plant_offsets(size_t *out, int n)
+{
+    const size_t offsets[] = {offsetof(CamtPlant, s), offsetof(CamtPlant, outputs),
+                              offsetof(CamtPlant, n_events), offsetof(CamtPlant, events),
+                              offsetof(CamtPlant, message)};
+    int k, count = (int)(sizeof offsets / sizeof offsets[0]);
+    if (n < count) count = n;
+    for (k = 0; k < count; ++k) out[k] = offsets[k];
+    return count;
+}
+
+/* ------------------------------------------------------------------ parameters */
+
+typedef struct {
+    const char *name, *unit;
+    size_t offset;
+    double minimum, maximum;
+    int min_inclusive;
+} ParamRange;
+
+#define P_(name, unit, lo, hi, incl) {#name, unit, offsetof(CamtPlantParams, name), lo, hi, incl}
+#define OPEN(name, unit) P_(name, unit, 0.0, INFINITY, 0)
+#define CLOSED(name, unit) P_(name, unit, 0.0, INFINITY, 1)
+
+/* PlantParameters' fields and metadata, in field order (gear_ratios between C5 and
+ * final_drive; a test pins this table to the dataclass). */
+static const ParamRange RANGES_A[] = {
+    OPEN(V_dc, "V"), OPEN(Ke, "V.s/rad"), OPEN(KT, "N.m/A"), OPEN(I_max, "A"), OPEN(R, "Ohm"),
+    OPEN(L, "H"), CLOSED(c_m, "N.m.s/rad"), OPEN(J1, "kg.m2"), OPEN(J2, "kg.m2"),
+    OPEN(K1, "N.m/rad"), CLOSED(C1, "N.m.s/rad"), OPEN(Jeq, "kg.m2"), CLOSED(C_T, "N.m.s/rad"),
+    OPEN(K2, "N.m/rad"), CLOSED(C2, "N.m.s/rad"), OPEN(K4, "N.m/rad"), CLOSED(C4, "N.m.s/rad"),
+    OPEN(J4, "kg.m2"), OPEN(J6, "kg.m2"), OPEN(K3, "N.m/rad"), CLOSED(C3, "N.m.s/rad"),
+    OPEN(K5, "N.m/rad"), CLOSED(C5, "N.m.s/rad"),
+};
+static const ParamRange RANGES_B[] = {
+    OPEN(final_drive, "1"), P_(mu_dynamic, "1", 0.0, 1.0, 0), P_(mu_static, "1", 0.0, 1.0, 0),
+    OPEN(cone_radius, "m"), P_(cone_angle, "rad", 0.0, HALF_PI, 0), OPEN(free_fly_gap, "m"),
+    OPEN(mesh_position, "m"), OPEN(sleeve_travel, "m"), OPEN(t_free_fly, "s"), OPEN(t_hub, "s"),
+    OPEN(t_disengage, "s"), OPEN(dog_release_torque, "N.m"), OPEN(lock_slip_tolerance, "rad/s"),
+    OPEN(neutral_tolerance, "m"), OPEN(M, "kg"), OPEN(r_t, "m"), CLOSED(C_R, "1"),
+    CLOSED(C_D, "1"), CLOSED(A_V, "m2"), CLOSED(rho, "kg/m3"), OPEN(g, "m/s2"),
+    OPEN(rolling_speed_scale, "m/s"),
+};
+
+static CamtStatus check_range(const CamtPlantParams *p, const ParamRange *r, char *message)
+{
+    double value = *(const double *)((const char *)p + r->offset);
+    char allowed[96];
+    R(text, value);
+    snprintf(allowed, sizeof allowed, "%s%g, %g%s", r->min_inclusive ? "[" : "(", r->minimum,
+             r->maximum, isfinite(r->maximum) ? "]" : ")");
+    if (!isfinite(value)) {
+        snprintf(message, CAMT_MESSAGE_SIZE, "parameter '%s' = %s is not finite (allowed %s)",
+                 r->name, text, allowed);
+        return CAMT_BAD_INPUT;
+    }
+    if (value < r->minimum || (value == r->minimum && !r->min_inclusive) || value > r->maximum) {
+        snprintf(message, CAMT_MESSAGE_SIZE,
+                 "parameter '%s' = %s %s is out of range: allowed %s", r->name, text, r->unit,
+                 allowed);
+        return CAMT_BAD_INPUT;
+    }
+    return CAMT_OK;
+}
+
+static void repr_list(const double *v, int n, char *out, size_t size)
+{
+    size_t len = 0;
+    int k;
+    len += (size_t)snprintf(out, size, "[");
+    for (k = 0; k < n && len < size; ++k) {
+        R(text, v[k]);
+        len += (size_t)snprintf(out + len, size - len, "%s%s", k ? ", " : "", text);
+    }
+    if (len < size) snprintf(out + len, size - len, "]");
+}
+
+CamtStatus camt_plant_check_params(const CamtPlantParams *p, char *message)
+{
+    size_t k;
+    int g;
+    char scratch[CAMT_MESSAGE_SIZE];
+    if (message == NULL) message = scratch;
+    message[0] = '\0';
+    for (k = 0; k < sizeof RANGES_A / sizeof RANGES_A[0]; ++k)
+        if (check_range(p, &RANGES_A[k], message) != CAMT_OK) return CAMT_BAD_INPUT;
+    if (p->n_gear_ratios < 1 || p->n_gear_ratios > CAMT_MAX_GEARS) {
+        snprintf(message, CAMT_MESSAGE_SIZE,
+                 "parameter 'gear_ratios' must be a non-empty list of positive numbers "
+                 "(at most %d), got %d of them", CAMT_MAX_GEARS, p->n_gear_ratios);
+        return CAMT_BAD_INPUT;
+    }
+    for (g = 0; g < p->n_gear_ratios; ++g) {
+        double r = p->gear_ratios[g];
+        if (!isfinite(r) || !(r > 0.0)) {
+            R(text, r);
+            snprintf(message, CAMT_MESSAGE_SIZE,
+                     "parameter 'gear_ratios'[%d] (gear %d) = %s must be a finite number > 0", g,
+                     g + 1, text);
+            return CAMT_BAD_INPUT;
+        }
+    }
+    for (g = 1; g < p->n_gear_ratios; ++g) {
+        if (p->gear_ratios[g] >= p->gear_ratios[g - 1]) {
+            char list[512];
+            repr_list(p->gear_ratios, p->n_gear_ratios, list, sizeof list);
+            snprintf(message, CAMT_MESSAGE_SIZE,
+                     "parameter 'gear_ratios' = %s must be strictly decreasing (gear 1 lowest)",
+                     list);
+            return CAMT_BAD_INPUT;
+        }
+    }
+    for (k = 0; k < sizeof RANGES_B / sizeof RANGES_B[0]; ++k)
+        if (check_range(p, &RANGES_B[k], message) != CAMT_OK) return CAMT_BAD_INPUT;
+    if (p->allow_ke_kt_mismatch != 0 && p->allow_ke_kt_mismatch != 1) {
+        snprintf(message, CAMT_MESSAGE_SIZE,
+                 "parameter 'allow_ke_kt_mismatch' must be true or false, got %d",
+                 p->allow_ke_kt_mismatch);
+        return CAMT_BAD_INPUT;
+    }
+    /* _check_relations */
+    if (!p->allow_ke_kt_mismatch && !(p->Ke == p->KT || fabs(p->Ke - p->KT) <=
+                                      1e-12 * fmax(fabs(p->Ke), fabs(p->KT)))) {
+        R(ke, p->Ke);
+        R(kt, p->KT);
+        snprintf(message, CAMT_MESSAGE_SIZE,
+                 "parameters 'Ke' = %s V.s/rad and 'KT' = %s N.m/A must be equal in SI units "
+                 "(energy conservation of the motor, PHYSICS.md \xc2\xa7" "2); set "
+                 "allow_ke_kt_mismatch=True only to study an inconsistent motor", ke, kt);
+        return CAMT_BAD_INPUT;
+    }
+    if (p->mu_static < p->mu_dynamic) {
+        R(s, p->mu_static);
+        R(d, p->mu_dynamic);
+        snprintf(message, CAMT_MESSAGE_SIZE,
+                 "parameter 'mu_static' = %s must be >= 'mu_dynamic' = %s (static friction is "
+                 "never below sliding friction)", s, d);
+        return CAMT_BAD_INPUT;
+    }
+    if (!(p->free_fly_gap < p->mesh_position && p->mesh_position < p->sleeve_travel)) {
+        R(a, p->free_fly_gap);
+        R(b, p->mesh_position);
+        R(c, p->sleeve_travel);
+        snprintf(message, CAMT_MESSAGE_SIZE,
+                 "sleeve geometry must satisfy 0 < free_fly_gap < mesh_position < sleeve_travel, "
+                 "got free_fly_gap = %s m, mesh_position = %s m, sleeve_travel = %s m", a, b, c);
+        return CAMT_BAD_INPUT;
+    }
+    if (p->neutral_tolerance >= p->free_fly_gap) {
+        R(a, p->neutral_tolerance);
+        R(b, p->free_fly_gap);
+        snprintf(message, CAMT_MESSAGE_SIZE,
+                 "parameter 'neutral_tolerance' = %s m must be below 'free_fly_gap' = %s m", a, b);
+        return CAMT_BAD_INPUT;
+    }
+    return CAMT_OK;
+}
+
+CamtStatus camt_plant_consistent_initial_state(const CamtPlantParams *p, int gear,
+                                               double vehicle_speed, double motor_torque,
+                                               double road_grade, CamtPlantInitial *out,
+                                               char *message)
+{
+    return camt_consistent_initial_state(p, gear, vehicle_speed, !isnan(motor_torque),
+                                         isnan(motor_torque) ? 0.0 : motor_torque, road_grade, 0,
+                                         0.0, out, message);
+}
+
+/* ------------------------------------------------------------------ sleeve (synchronizer.py) */
+
+static double free_fly_frequency(const CamtPlantParams *p)
+{
+    double fraction = p->free_fly_gap / p->sleeve_travel;
+    double y = 5.0;
+    int k;
+    for (k = 0; k < 100; ++k) {
+        double f = 1.0 - (1.0 + y) * exp(-y) - fraction;
+        double df = y * exp(-y);
+        double y_new = fmax(y - f / df, 0.5 * y);
+        if (fabs(y_new - y) < 1e-15 * y) break;
+        y = y_new;
+    }
+    return y / p->t_free_fly;
+}
+
+static void servo_advance(const CamtSleeveServo *sv, double x0, double v0, double tau, double *x,
+                          double *v)
+{
+    double w = sv->omega;
+    double e0 = x0 - sv->target;
+    double c = v0 + w * e0;
+    double decay = exp(-w * tau);
+    *x = sv->target + (e0 + c * tau) * decay;
+    *v = (v0 - w * c * tau) * decay;
+}
+
+/* first τ in (0, τ_max] with x(τ) = level (bisection to machine precision); -1: none */
+static double servo_crossing(const CamtSleeveServo *sv, double x0, double v0, double level,
+                             double tau_max)
+{
+    double g0 = x0 - level, x1, v1, lo = 0.0, hi = tau_max;
+    int k;
+    servo_advance(sv, x0, v0, tau_max, &x1, &v1);
+    if (g0 == 0.0 || (g0 > 0.0) == (x1 - level > 0.0)) return -1.0;
+    for (k = 0; k < 200; ++k) {
+        double mid = 0.5 * (lo + hi), xm, vm;
+        if (mid == lo || mid == hi) break;
+        servo_advance(sv, x0, v0, mid, &xm, &vm);
+        if ((xm - level > 0.0) == (g0 > 0.0))
+            lo = mid;
+        else
+            hi = mid;
+    }
+    return hi;
+}
+
+static int coupled(const CamtSleeve *s) { return s->meshed || s->cone_locked; }
+
+static CamtSleeve sleeve_make(double position, double velocity, int side, int locked, int meshed)
+{
+    CamtSleeve s;
+    s.position = position;
+    s.velocity = velocity;
+    s.side = side;
+    s.cone_locked = locked;
+    s.meshed = meshed;
+    return s;
+}
+
+static int sleeve_equal(const CamtSleeve *a, const CamtSleeve *b)
+{
+    return a->position == b->position && a->velocity == b->velocity && a->side == b->side &&
+           !a->cone_locked == !b->cone_locked && !a->meshed == !b->meshed;
+}
+
+static int regime_of(const CamtPlant *m, const CamtSleeve *s, int gear, double force,
+                     double lam)
+{
+    if (force <= 0.0) return CAMT_REGIME_FROZEN;
+    if (s->side == 0) return CAMT_REGIME_NEUTRAL;
+    if (gear == s->side) {
+        if (coupled(s)) return CAMT_REGIME_HUB;
+        if (s->position >= m->p.free_fly_gap) return CAMT_REGIME_BLOCKED;
+        return CAMT_REGIME_FREE_FLY;
+    }
+    if (s->meshed && fabs(lam) > m->p.dog_release_torque) return CAMT_REGIME_HELD;
+    return CAMT_REGIME_RETURN;
+}
+
+static CamtSleeve sleeve_select(const CamtPlant *m, CamtSleeve s, int gear)
+{
+    int at_neutral = s.position <= m->p.neutral_tolerance && !coupled(&s);
+    if (s.side != 0 && gear != s.side && at_neutral) s = sleeve_make(s.position, s.velocity, 0, 0, 0);
+    if (s.side == 0 && gear != 0) return sleeve_make(s.position, s.velocity, gear, 0, 0);
+    if (s.cone_locked && !s.meshed && gear != s.side)
+        return sleeve_make(s.position, s.velocity, s.side, 0, 0);
+    return s;
+}
+
+static const CamtSleeveServo *servo_of(const CamtPlant *m, int regime)
+{
+    if (regime == CAMT_REGIME_FREE_FLY) return &m->free_fly;
+    if (regime == CAMT_REGIME_HUB) return &m->hub;
+    if (regime == CAMT_REGIME_RETURN || regime == CAMT_REGIME_NEUTRAL) return &m->ret;
+    return NULL;
+}
+
+/* (τ, kind) of the first sleeve event within τ_max; returns 0 if none */
+static int sleeve_next_event(const CamtPlant *m, const CamtSleeve *s, int regime, double tau_max,
+                             double *tau_out, int *kind_out)
+{
+    const CamtSleeveServo *sv = servo_of(m, regime);
+    int kinds[2], n = 0, k, found = 0;
+    double levels[2];
+    if (sv == NULL) return 0;
+    if (regime == CAMT_REGIME_FREE_FLY) {
+        kinds[n] = CAMT_EVENT_CONTACT; levels[n++] = m->p.free_fly_gap;
+    } else if (regime == CAMT_REGIME_HUB) {
+        if (!s->meshed) { kinds[n] = CAMT_EVENT_MESH; levels[n++] = m->p.mesh_position; }
+    } else if (regime == CAMT_REGIME_RETURN) {
+        if (s->meshed) { kinds[n] = CAMT_EVENT_UNMESH; levels[n++] = m->p.mesh_position; }
+        kinds[n] = CAMT_EVENT_NEUTRAL; levels[n++] = m->p.neutral_tolerance;
+    } else {
+        return 0;
+    }
+    for (k = 0; k < n; ++k) {
+        double tau = servo_crossing(sv, s->position, s->velocity, levels[k], tau_max);
+        if (tau >= 0.0 && (!found || tau < *tau_out)) {
+            *tau_out = tau;
+            *kind_out = kinds[k];
+            found = 1;
+        }
+    }
+    return found;
+}
+
+static CamtSleeve sleeve_advance(const CamtPlant *m, CamtSleeve s, int regime, double tau)
+{
+    const CamtSleeveServo *sv = servo_of(m, regime);
+    double x, v;
+    if (sv == NULL) {
+        if (s.velocity != 0.0) s.velocity = 0.0;
+        return s;
+    }
+    if (s.velocity == 0.0 && s.position == sv->target) return s;
+    servo_advance(sv, s.position, s.velocity, tau, &x, &v);
+    if (fabs(x - sv->target) < 1e-12 * m->p.sleeve_travel && fabs(v) < 1e-9) {
+        x = sv->target;
+        v = 0.0;
+    }
+    if (regime == CAMT_REGIME_FREE_FLY && m->p.free_fly_gap < x) x = m->p.free_fly_gap;
+    return sleeve_make(x < 0.0 ? 0.0 : x, v, s.side, s.cone_locked, s.meshed);
+}
+
+static CamtSleeve sleeve_apply_event(const CamtPlant *m, CamtSleeve s, int kind)
+{
+    switch (kind) {
+    case CAMT_EVENT_CONTACT: return sleeve_make(m->p.free_fly_gap, 0.0, s.side, 0, 0);
+    case CAMT_EVENT_MESH: return sleeve_make(m->p.mesh_position, s.velocity, s.side, 0, 1);
+    case CAMT_EVENT_UNMESH: return sleeve_make(m->p.mesh_position, s.velocity, s.side, 0, 0);
+    default: return sleeve_make(m->p.neutral_tolerance, 0.0, 0, 0, 0); /* neutral */
+    }
+}
+
+/* ------------------------------------------------------------------ linear algebra */
+
+static double dot(const double *a, const double *b, int n)
+{
+    double s = 0.0;
+    int k;
+    for (k = 0; k < n; ++k) s += a[k] * b[k];
+    return s;
+}
+
+static void matvec(const double *A, const double *z, double *out)
+{
+    int i;
+    for (i = 0; i < CAMT_N_AUG; ++i) out[i] = dot(A + i * CAMT_N_AUG, z, CAMT_N_AUG);
+}
+
+/* ------------------------------------------------------------------ modes and caches */
+
+static int mode_index(int closed, int gear) { return (closed ? CAMT_MAX_GEARS + 1 : 0) + gear; }
+
+static const CamtModeModel *model_of(CamtPlant *m, int mode)
+{
+    if (!m->model_ready[mode]) {
+        int closed = mode > CAMT_MAX_GEARS;
+        int gear = closed ? mode - (CAMT_MAX_GEARS + 1) : mode;
+        camt_mode_model(&m->p, closed, gear, &m->models[mode]);
+        m->model_ready[mode] = 1;
+    }
+    return &m->models[mode];
+}
+
+/* the cached matrices of the communication step h (Discretizer.step) */
+static const CamtStepMatrices *step_of(CamtPlant *m, int mode, double h)
+{
+    if (m->step_h[mode] != h) {
+        camt_step_matrices(model_of(m, mode), h, &m->steps[mode]);
+        m->step_h[mode] = h;
+    }
+    return &m->steps[mode];
+}
+
+static void drop_caches(CamtPlant *m)
+{
+    m->resolved_valid = 0;
+    m->quiet_valid = 0;
+}
+
+/* ------------------------------------------------------------------ outputs */
+
+static double vehicle_acceleration(const CamtPlantParams *p, const double *x, double road_torque)
+{
+    double Tty_L = p->K3 * x[CAMT_PHI3] + p->C3 * (x[CAMT_W5] - x[CAMT_W4]);
+    double Tty_R = p->K5 * x[CAMT_PHI5] + p->C5 * (x[CAMT_W7] - x[CAMT_W6]);
+    return 0.5 * p->r_t *
+           ((-Tty_L - 0.5 * road_torque) / camt_J5(p) + (-Tty_R - 0.5 * road_torque) / camt_J7(p));
+}
+
+static double stored_total(const CamtPlantParams *p, const double *x)
+{
+    double kinetic, elastic, magnetic;
+    camt_stored_energy(p, x, &kinetic, &elastic, &magnetic);
+    return kinetic + elastic + magnetic;
+}
+
+static void make_outputs(CamtPlant *m)
+{
+    const CamtPlantParams *p = &m->p;
+    const double *x = m->s.x;
+    const CamtSleeve *sl = &m->s.sleeve;
+    const double *flows = m->s.flows;
+    double *o = m->outputs;
+    double r_t = p->r_t, K1 = p->K1, K2 = p->K2, K3 = p->K3, K4 = p->K4, K5 = p->K5;
+    double C1 = p->C1, C2 = p->C2, C3 = p->C3, C4 = p->C4, C5 = p->C5, C_T = p->C_T;
+    double J4 = p->J4, J5 = camt_J5(p), J6 = p->J6, J7 = camt_J7(p), Jeq = p->Jeq, J2 = p->J2;
+    double grade = m->s.inputs[GRADE_IN];
+    double I = x[CAMT_I], w1 = x[CAMT_W1], w2 = x[CAMT_W2], w3 = x[CAMT_W3], w4 = x[CAMT_W4];
+    double w5 = x[CAMT_W5], w6 = x[CAMT_W6], w7 = x[CAMT_W7];
+    double phi1 = x[CAMT_PHI1], phi2 = x[CAMT_PHI2], phi3 = x[CAMT_PHI3], phi4 = x[CAMT_PHI4];
+    double phi5 = x[CAMT_PHI5], theta_v = x[CAMT_THETA_V];
+    double v = r_t * 0.5 * (w5 + w7);
+    double T_V = m->T_grade + camt_resistance_torque(p, v, grade);
+    double Tty_L = K3 * phi3 + C3 * (w5 - w4);
+    double Tty_R = K5 * phi5 + C5 * (w7 - w6);
+    double Ths_L = K2 * phi2 + C2 * (w4 - w3);
+    double Ths_R = K4 * phi4 + C4 * (w6 - w3);
+    double dw4 = (Tty_L - Ths_L) / J4;
+    double dw6 = (Tty_R - Ths_R) / J6;
+    double dw5 = (-Tty_L - 0.5 * T_V) / J5;
+    double dw7 = (-Tty_R - 0.5 * T_V) / J7;
+    double a = 0.5 * r_t * (dw5 + dw7);
+    double dT_V = camt_resistance_torque_slope(p, v, grade) * a;
+    double j5 = (-K3 * (w5 - w4) - C3 * (dw5 - dw4) - 0.5 * dT_V) / J5;
+    double j7 = (-K5 * (w7 - w6) - C5 * (dw7 - dw6) - 0.5 * dT_V) / J7;
+    int side = sl->side;
+    double ratio = m->ratios[side];
+    double lam = 0.0, stored;
+    if (sl->meshed || sl->cone_locked) {
+        double T1 = K1 * phi1 + C1 * (w2 - w1);
+        double R3 = -C_T * w3 + Ths_L + Ths_R;
+        lam = -(Jeq * T1 + ratio * J2 * R3) / (Jeq + ratio * ratio * J2);
+    }
+    stored = 0.5 * (p->J1 * w1 * w1 + J2 * w2 * w2 + Jeq * w3 * w3 + J4 * w4 * w4 + J5 * w5 * w5 +
+                    J6 * w6 * w6 + J7 * w7 * w7 + p->L * I * I + K1 * phi1 * phi1 +
+                    K2 * phi2 * phi2 + K3 * phi3 * phi3 + K4 * phi4 * phi4 + K5 * phi5 * phi5);
+    o[CAMT_PLANT_OUT_MOTOR_SPEED] = w1;
+    o[CAMT_PLANT_OUT_MOTOR_CURRENT] = I;
+    o[CAMT_PLANT_OUT_MOTOR_TORQUE] = p->KT * I;
+    o[CAMT_PLANT_OUT_SYNC_SPEED] = w2;
+    o[CAMT_PLANT_OUT_OUTPUT_SPEED] = w3;
+    o[CAMT_PLANT_OUT_WHEEL_SPEED] = 0.5 * (w4 + w6);
+    o[CAMT_PLANT_OUT_VEHICLE_SPEED] = v;
+    o[CAMT_PLANT_OUT_VEHICLE_ACCELERATION] = a;
+    o[CAMT_PLANT_OUT_VEHICLE_JERK] = 0.5 * r_t * (j5 + j7);
+    o[CAMT_PLANT_OUT_VEHICLE_POSITION] = r_t * theta_v;
+    o[CAMT_PLANT_OUT_ENGAGED_GEAR] = sl->meshed ? (double)side : 0.0;
+    o[CAMT_PLANT_OUT_SLEEVE_POSITION] = sl->position;
+    o[CAMT_PLANT_OUT_SYNC_SLIP_SPEED] = side ? w2 - ratio * w3 : 0.0;
+    o[CAMT_PLANT_OUT_DOG_TORQUE] = sl->meshed ? lam : 0.0;
+    o[CAMT_PLANT_OUT_CONE_TORQUE] = sl->meshed ? 0.0 : (sl->cone_locked ? lam : m->s.cone_torque);
+    o[CAMT_PLANT_OUT_ENERGY_INPUT] = flows[CAMT_FLOW_ELECTRICAL_INPUT];
+    o[CAMT_PLANT_OUT_ENERGY_STORED] = stored - m->s.initial_stored + flows[CAMT_FLOW_GRADE_WORK];
+    o[CAMT_PLANT_OUT_ENERGY_DISSIPATED] = flows[CAMT_FLOW_DISSIPATED] + m->s.lock_loss;
+    o[CAMT_PLANT_OUT_ENERGY_ROAD_WORK] = flows[CAMT_FLOW_ROAD_RESISTANCE_WORK];
+}
+
+/* ------------------------------------------------------------------ init, save, restore */
+
+static void setup_constants(CamtPlant *m)
+{
+    const CamtPlantParams *p = &m->p;
+    int g;
+    m->n_gears = p->n_gear_ratios;
+    memset(m->ratios, 0, sizeof m->ratios);
+    memset(m->lambda_rows, 0, sizeof m->lambda_rows);
+    for (g = 1; g <= m->n_gears; ++g) {
+        m->ratios[g] = camt_total_ratio(p, g);
+        camt_coupling_row(p, m->ratios[g], m->lambda_rows[g]);
+    }
+    m->cone_static = camt_cone_torque_static(p, 1.0);
+    m->cone_dynamic = camt_cone_torque_dynamic(p, 1.0);
+    m->free_fly.target = p->sleeve_travel;
+    m->free_fly.omega = free_fly_frequency(p);
+    m->hub.target = p->sleeve_travel;
+    m->hub.omega = Y95 / p->t_hub;
+    m->ret.target = 0.0;
+    m->ret.omega = Y95 / p->t_disengage;
+    memset(m->model_ready, 0, sizeof m->model_ready);
+    for (g = 0; g < CAMT_PLANT_N_MODES; ++g) m->step_h[g] = 0.0;
+    drop_caches(m);
+}
+
+/* _check_coupled and the sleeve's gear; prefix for restore's messages */
+static CamtStatus check_sleeve(const CamtPlant *m, const double *x, const CamtSleeve *s,
+                               const char *prefix, char *message)
+{
+    if (s->side < 0 || s->side > m->n_gears) {
+        snprintf(message, CAMT_MESSAGE_SIZE, "%ssleeve toward gear %d, which does not exist",
+                 prefix, s->side);
+        return CAMT_BAD_INPUT;
+    }
+    if (!isfinite(s->position) || !isfinite(s->velocity)) {
+        R(a, s->position);
+        R(b, s->velocity);
+        snprintf(message, CAMT_MESSAGE_SIZE,
+                 "%ssleeve position = %s m and velocity = %s m/s must be finite", prefix, a, b);
+        return CAMT_BAD_INPUT;
+    }
+    if (coupled(s)) {
+        double i;
+        if (s->side < 1) {
+            snprintf(message, CAMT_MESSAGE_SIZE, "%ssleeve coupled to gear %d, which does not exist",
+                     prefix, s->side);
+            return CAMT_BAD_INPUT;
+        }
+        i = m->ratios[s->side];
+        if (fabs(x[CAMT_W2] - i * x[CAMT_W3]) > 1e-9 * fmax(1.0, fabs(x[CAMT_W2]))) {
+            R(a, i * x[CAMT_W3]);
+            R(b, x[CAMT_W2]);
+            snprintf(message, CAMT_MESSAGE_SIZE,
+                     "%sstate coupled in gear %d needs sync speed = i\xc2\xb7output speed = %s "
+                     "rad/s, got %s rad/s", prefix, s->side, a, b);
+            return CAMT_BAD_INPUT;
+        }
+    }
+    return CAMT_OK;
+}
+
+static CamtStatus check_finite_state(const double *x, const char *what, char *message)
+{
+    int k;
+    for (k = 0; k < CAMT_N_STATES; ++k) {
+        if (!isfinite(x[k])) {
+            char list[768];
+            repr_list(x, CAMT_N_STATES, list, sizeof list);
+            snprintf(message, CAMT_MESSAGE_SIZE, "%s must be %d finite numbers, got %s", what,
+                     CAMT_N_STATES, list);
+            return CAMT_BAD_INPUT;
+        }
+    }
+    return CAMT_OK;
+}
+
+CamtStatus camt_plant_init(CamtPlant *m, const CamtPlantParams *p,
+                           const CamtPlantInitial *initial, double start_time)
+{
+    char message[CAMT_MESSAGE_SIZE];
+    CamtStatus status;
+    message[0] = '\0';
+    if (camt_plant_check_params(p, message) != CAMT_OK) {
+        memcpy(m->message, message, sizeof message);
+        return CAMT_BAD_INPUT;
+    }
+    if (!isfinite(start_time)) {
+        R(text, start_time);
+        snprintf(m->message, CAMT_MESSAGE_SIZE, "start_time = %s s is not finite", text);
+        return CAMT_BAD_INPUT;
+    }
+    if (check_finite_state(initial->x, "initial state", message) != CAMT_OK) {
+        memcpy(m->message, message, sizeof message);
+        return CAMT_BAD_INPUT;
+    }
+    if (!isfinite(initial->motor_voltage) || !isfinite(initial->road_grade)) {
+        R(a, initial->motor_voltage);
+        R(b, initial->road_grade);
+        snprintf(m->message, CAMT_MESSAGE_SIZE,
+                 "initial motor_voltage = %s V and road_grade = %s rad must be finite", a, b);
+        return CAMT_BAD_INPUT;
+    }
+    m->p = *p;
+    setup_constants(m);
+    status = check_sleeve(m, initial->x, &initial->sleeve, "", message);
+    if (status != CAMT_OK) {
+        memcpy(m->message, message, sizeof message);
+        return status;
+    }
+    memset(&m->s, 0, sizeof m->s);
+    memcpy(m->s.x, initial->x, sizeof m->s.x);
+    m->s.sleeve = initial->sleeve;
+    m->s.sleeve.cone_locked = !!m->s.sleeve.cone_locked;
+    m->s.sleeve.meshed = !!m->s.sleeve.meshed;
+    m->s.time = start_time;
+    m->s.inputs[V_IN] = initial->motor_voltage;
+    m->s.inputs[GEAR_IN] = initial->sleeve.meshed ? (double)initial->sleeve.side : 0.0;
+    m->s.inputs[FORCE_IN] = 0.0;
+    m->s.inputs[GRADE_IN] = initial->road_grade;
+    m->T_grade = camt_grade_torque(p, initial->road_grade);
+    m->s.initial_stored = stored_total(p, m->s.x);
+    m->s.cone_torque = 0.0;
+    m->n_events = 0;
+    m->message[0] = '\0';
+    make_outputs(m);
+    return CAMT_OK;
+}
+
+void camt_plant_save(const CamtPlant *m, CamtPlantState *out) { *out = m->s; }
+
+CamtStatus camt_plant_restore(CamtPlant *m, const CamtPlantState *s)
+{
+    char message[CAMT_MESSAGE_SIZE];
+    const char *prefix = "not a plant state: ";
+    int k;
+    double gear = s->inputs[GEAR_IN];
+    message[0] = '\0';
+    if (!isfinite(s->time) || !isfinite(s->lock_loss) || !isfinite(s->initial_stored) ||
+        !isfinite(s->cone_torque) || !(s->n_events >= 0.0) || !isfinite(s->n_events)) {
+        snprintf(m->message, CAMT_MESSAGE_SIZE, "%sa time, energy or count is not finite", prefix);
+        return CAMT_BAD_INPUT;
+    }
+    for (k = 0; k < CAMT_N_FLOW_ROWS; ++k)
+        if (!isfinite(s->flows[k])) {
+            snprintf(m->message, CAMT_MESSAGE_SIZE, "%san energy flow is not finite", prefix);
+            return CAMT_BAD_INPUT;
+        }
+    for (k = 0; k < CAMT_PLANT_N_INPUTS; ++k)
+        if (!isfinite(s->inputs[k])) {
+            snprintf(m->message, CAMT_MESSAGE_SIZE, "%sa held input is not finite", prefix);
+            return CAMT_BAD_INPUT;
+        }
+    if (gear != floor(gear) || gear < 0 || gear > m->n_gears) {
+        snprintf(m->message, CAMT_MESSAGE_SIZE, "%sthe held gear_select is not a gear", prefix);
+        return CAMT_BAD_INPUT;
+    }
+    if (check_finite_state(s->x, "not a plant state: x", message) != CAMT_OK ||
+        check_sleeve(m, s->x, &s->sleeve, "", message) != CAMT_OK) {
+        memcpy(m->message, message, sizeof message);
+        return CAMT_BAD_INPUT;
+    }
+    m->s = *s;
+    m->s.sleeve.cone_locked = !!m->s.sleeve.cone_locked;
+    m->s.sleeve.meshed = !!m->s.sleeve.meshed;
+    m->T_grade = camt_grade_torque(&m->p, m->s.inputs[GRADE_IN]);
+    drop_caches(m);
+    m->n_events = 0;
+    make_outputs(m);
+    return CAMT_OK;
+}
+
+/* ------------------------------------------------------------------ events */
+
+/* located kinds besides the logged ones; "no event yet" */
+#define SLIP_ZERO (-1)
+#define NO_EVENT (-100)
+
+typedef struct {
+    int n;
+    CamtPlantEvent *list;
+    int overflow;
+} EventLog;
+
+static void log_event(EventLog *log, double t, int kind, int gear, double detail)
+{
+    if (log->n >= CAMT_PLANT_MAX_EVENTS) {
+        log->overflow = 1;
+        return;
+    }
+    log->list[log->n].time = t;
+    log->list[log->n].kind = kind;
+    log->list[log->n].gear = gear;
+    log->list[log->n].detail = detail;
+    log->n++;
+}
+
+/* Sleeve regime, mode and cone torque at a (sub)step start; immediate switches
+ * (Plant._resolve). last_event: -1 none. */
+static void resolve(CamtPlant *m, CamtSleeve sleeve, const double *z, int gear, double force,
+                    double t, EventLog *log, int last_event, CamtResolved *r)
+{
+    const CamtPlantParams *p = &m->p;
+    int side, needs_lambda, regime;
+    double lam = 0.0, lam_regime, cone = 0.0, lock_loss = 0.0;
+    sleeve = sleeve_select(m, sleeve, gear);
+    side = sleeve.side;
+    needs_lambda = side && ((coupled(&sleeve) && !sleeve.meshed) ||
+                            (sleeve.meshed && gear != side) || !coupled(&sleeve));
+    if (needs_lambda) lam = dot(m->lambda_rows[side], z, CAMT_N_AUG);
+    if (sleeve.cone_locked && !sleeve.meshed && fabs(lam) > m->cone_static * force) {
+        sleeve = sleeve_make(sleeve.position, sleeve.velocity, side, 0, 0);
+        log_event(log, t, CAMT_EVENT_CONE_SLIP, side, lam);
+    }
+    lam_regime = last_event == CAMT_EVENT_DOG_RELEASE ? 0.0
+                 : last_event == CAMT_EVENT_DOG_GRAB  ? INFINITY
+                                                      : lam;
+    regime = regime_of(m, &sleeve, gear, force, lam_regime);
+    r->has_x = 0;
+    if (regime == CAMT_REGIME_BLOCKED) {
+        double ratio = m->ratios[side];
+        double slip = z[CAMT_W2] - ratio * z[CAMT_W3];
+        int can_lock = fabs(lam) < m->cone_static * force && last_event != CAMT_EVENT_CONE_SLIP;
+        if (fabs(slip) <= p->lock_slip_tolerance && can_lock) {
+            double w3;
+            memcpy(r->x, z, sizeof r->x);
+            camt_lock_momentum(p, r->x, ratio, &w3, &lock_loss);
+            r->x[CAMT_W3] = w3;
+            r->x[CAMT_W2] = ratio * w3;
+            r->has_x = 1;
+            sleeve = sleeve_make(sleeve.position, 0.0, side, 1, 0);
+            log_event(log, t, CAMT_EVENT_LOCK, side, slip);
+            regime = regime_of(m, &sleeve, gear, force, lam);
+        } else {
+            double direction = fabs(slip) > p->lock_slip_tolerance ? slip : lam;
+            cone = copysign(m->cone_dynamic * force, direction);
+        }
+    }
+    r->sleeve = sleeve;
+    r->regime = regime;
+    r->mode = mode_index(coupled(&sleeve), side);
+    r->cone_torque = cone;
+    r->lock_loss = lock_loss;
+}
+
+/* τ in (0, τ_max] with g(τ) <= 0 at the first crossing, to round-off (Illinois method);
+ * g(τ) = row·(expm(F τ) z0) + offset, g(0) = g0 > 0 >= g1 = g(τ_max). */
+static double locate(const CamtModeModel *model, const double *row, double offset,
+                     const double *z0, double g0, double g1, double tau_max)
+{
+    double lo = 0.0, hi = tau_max, glo = g0, ghi = g1;
+    double phi[CAMT_N_AUG * CAMT_N_AUG], z[CAMT_N_AUG];
+    int side = 0, k;
+    for (k = 0; k < 100; ++k) {
+        double mid, gm;
+        if (hi - lo <= 4e-16 * fmax(hi, 1e-300) || glo == ghi) break;
+        mid = (lo * ghi - hi * glo) / (ghi - glo);
+        if (!(lo < mid && mid < hi)) mid = 0.5 * (lo + hi);
+        camt_mode_transition(model, mid, phi);
+        matvec(phi, z0, z);
+        gm = dot(row, z, CAMT_N_AUG) + offset;
+        if (gm > 0.0) {
+            lo = mid;
+            glo = gm;
+            if (side == -1) ghi *= 0.5;
+            side = -1;
+        } else {
+            hi = mid;
+            ghi = gm;
+            if (side == 1) glo *= 0.5;
+            side = 1;
+        }
+        if (hi - lo < 1e-15) break;
+    }
+    return hi;
+}
+
+typedef struct {
+    int kind;
+    double row[CAMT_N_AUG];
+    double offset;
+} EventFunction;
+
+/* (kind, row, offset): an event where row·z + offset falls from > 0 to <= 0 */
+static int event_functions(const CamtPlant *m, const CamtResolved *r, double force,
+                           EventFunction *out)
+{
+    const CamtSleeve *s = &r->sleeve;
+    int n = 0, k;
+    if (r->regime == CAMT_REGIME_BLOCKED && !coupled(s) && r->cone_torque != 0.0) {
+        double sign = copysign(1.0, r->cone_torque);
+        double ratio = m->ratios[s->side];
+        for (k = 0; k < CAMT_N_AUG; ++k) out[n].row[k] = sign * 0.0;
+        out[n].row[CAMT_W2] = sign * 1.0;
+        out[n].row[CAMT_W3] = sign * -ratio;
+        out[n].offset = 0.0;
+        out[n++].kind = SLIP_ZERO;
+    }
+    if (s->cone_locked && !s->meshed) {
+        const double *lam = m->lambda_rows[s->side];
+        double cap = m->cone_static * force;
+        for (k = 0; k < CAMT_N_AUG; ++k) out[n].row[k] = -lam[k];
+        out[n].offset = cap;
+        out[n++].kind = CAMT_EVENT_CONE_SLIP;
+        memcpy(out[n].row, lam, sizeof out[n].row);
+        out[n].offset = cap;
+        out[n++].kind = CAMT_EVENT_CONE_SLIP;
+    }
+    if (r->regime == CAMT_REGIME_HELD || (r->regime == CAMT_REGIME_RETURN && s->meshed)) {
+        const double *lam = m->lambda_rows[s->side];
+        double release = m->p.dog_release_torque;
+        int held = r->regime == CAMT_REGIME_HELD;
+        int kind = held ? CAMT_EVENT_DOG_RELEASE : CAMT_EVENT_DOG_GRAB;
+        double offset = held ? -release : release;
+        /* release: +λ then −λ; grab: −λ then +λ */
+        for (k = 0; k < CAMT_N_AUG; ++k) out[n].row[k] = held ? lam[k] : -lam[k];
+        out[n].offset = offset;
+        out[n++].kind = kind;
+        for (k = 0; k < CAMT_N_AUG; ++k) out[n].row[k] = held ? -lam[k] : lam[k];
+        out[n].offset = offset;
+        out[n++].kind = kind;
+    }
+    return n;
+}
+
+
+/* (τ, kind) of the first event in (0, τ_max]; 0 if none (Plant._next_event) */
+static int next_event(CamtPlant *m, const CamtResolved *r, const double *z0, const double *z1,
+                      double tau_max, double force, const CamtModeModel *model, double *tau_out,
+                      int *kind_out)
+{
+    const CamtSleeve *s = &r->sleeve;
+    int regime = r->regime, found, n, k;
+    EventFunction fns[5];
+    if ((regime == CAMT_REGIME_HUB && s->meshed) ||
+        (regime == CAMT_REGIME_FROZEN && !s->cone_locked))
+        return 0;
+    found = sleeve_next_event(m, s, regime, tau_max, tau_out, kind_out);
+    if (!(regime == CAMT_REGIME_BLOCKED || regime == CAMT_REGIME_HELD ||
+          (regime == CAMT_REGIME_RETURN && s->meshed) || (s->cone_locked && !s->meshed)))
+        return found;
+    n = event_functions(m, r, force, fns);
+    for (k = 0; k < n; ++k) {
+        double g0 = dot(fns[k].row, z0, CAMT_N_AUG) + fns[k].offset;
+        double g1 = dot(fns[k].row, z1, CAMT_N_AUG) + fns[k].offset;
+        if (g0 > 0.0 && g1 <= 0.0) {
+            double tau = locate(model, fns[k].row, fns[k].offset, z0, g0, g1, tau_max);
+            if (!found || tau < *tau_out) {
+                *tau_out = tau;
+                *kind_out = fns[k].kind;
+                found = 1;
+            }
+        }
+    }
+    return found;
+}
+
+/* Plant._apply_event: the sleeve and state right after an event */
+static CamtSleeve apply_event(CamtPlant *m, int kind, CamtSleeve sleeve, double *z, double force,
+                              double t, EventLog *log, double *loss)
+{
+    const CamtPlantParams *p = &m->p;
+    *loss = 0.0;
+    if (kind == SLIP_ZERO) {
+        double ratio = m->ratios[sleeve.side];
+        double lam = dot(m->lambda_rows[sleeve.side], z, CAMT_N_AUG);
+        if (fabs(lam) < m->cone_static * force) {
+            double slip = z[CAMT_W2] - ratio * z[CAMT_W3], w3;
+            camt_lock_momentum(p, z, ratio, &w3, loss);
+            z[CAMT_W3] = w3;
+            z[CAMT_W2] = ratio * w3;
+            sleeve = sleeve_make(sleeve.position, 0.0, sleeve.side, 1, 0);
+            log_event(log, t, CAMT_EVENT_LOCK, sleeve.side, slip);
+        } else {
+            log_event(log, t, CAMT_EVENT_SLIP_REVERSAL, sleeve.side, lam);
+        }
+    } else if (kind == CAMT_EVENT_CONE_SLIP) {
+        double lam = dot(m->lambda_rows[sleeve.side], z, CAMT_N_AUG);
+        sleeve = sleeve_make(sleeve.position, 0.0, sleeve.side, 0, 0);
+        log_event(log, t, CAMT_EVENT_CONE_SLIP, sleeve.side, lam);
+    } else if (kind == CAMT_EVENT_DOG_RELEASE || kind == CAMT_EVENT_DOG_GRAB) {
+        log_event(log, t, kind, sleeve.side, dot(m->lambda_rows[sleeve.side], z, CAMT_N_AUG));
+        if (kind == CAMT_EVENT_DOG_GRAB) sleeve.velocity = 0.0;
+    } else {
+        log_event(log, t, kind, sleeve.side, sleeve.position);
+        sleeve = sleeve_apply_event(m, sleeve, kind);
+    }
+    return sleeve;
+}
+
+static void add_flows(double *acc, const double *f, int *have)
+{
+    int k;
+    if (!*have) {
+        memcpy(acc, f, CAMT_N_FLOW_ROWS * sizeof *acc);
+        *have = 1;
+        return;
+    }
+    for (k = 0; k < CAMT_N_FLOW_ROWS; ++k) acc[k] += f[k];
+}
+
+/* The general step: sub-steps between located events (Plant._integrate). */
+static CamtStatus integrate(CamtPlant *m, double *z, CamtSleeve *sleeve_io, int gear,
+                            double force, double t, double h, double *flows, double *lock_out,
+                            EventLog *log)
+{
+    CamtSleeve sleeve = *sleeve_io;
+    CamtResolved fresh;
+    const CamtResolved *r = NULL;
+    double elapsed = 0.0, lock_loss = 0.0;
+    double z_end[CAMT_N_AUG], z_tmp[CAMT_N_AUG], f[CAMT_N_FLOW_ROWS];
+    double phi[CAMT_N_AUG * CAMT_N_AUG];
+    int last_event = NO_EVENT, have_flows = 0, iteration, finished = 0;
+    for (iteration = 0; iteration < CAMT_PLANT_MAX_SUBSTEPS; ++iteration) {
+        const CamtModeModel *model;
+        const CamtStepMatrices *full = NULL;
+        double remaining, tau = 0.0;
+        int have_f = 0, kind = 0, event;
+        CamtSleeve key = sleeve;
+        if (elapsed == 0.0 && m->resolved_valid && sleeve_equal(&key, &m->resolved_sleeve) &&
+            gear == m->resolved_gear && force == m->resolved_force) {
+            r = &m->resolved;
+        } else {
+            resolve(m, sleeve, z, gear, force, t + elapsed, log, last_event, &fresh);
+            r = &fresh;
+        }
+        sleeve = r->sleeve;
+        if (r->has_x) {
+            memcpy(z, r->x, sizeof r->x);
+            lock_loss += r->lock_loss;
+        }
+        z[CAMT_Z_U + CAMT_U_TSYN] = r->cone_torque;
+        remaining = h - elapsed;
+        model = model_of(m, r->mode);
+        if (elapsed == 0.0) {
+            full = step_of(m, r->mode, h);
+            camt_advance_with_flows(full, z, z_end, f);
+            have_f = 1;
+        } else {
+            camt_mode_transition(model, remaining, phi);
+            matvec(phi, z, z_end);
+        }
+        event = next_event(m, r, z, z_end, remaining, force, model, &tau, &kind);
+        if (!event && elapsed == 0.0 && !r->has_x && log->n == 0 && r == &fresh) {
+            m->resolved_sleeve = key;
+            m->resolved_gear = gear;
+            m->resolved_force = force;
+            m->resolved = fresh;
+            m->resolved_valid = 1;
+            r = &m->resolved;
+        }
+        if (!event) {
+            if (!have_f) {
+                camt_step_matrices(model, remaining, &m->scratch);
+                camt_advance_with_flows(&m->scratch, z, z_tmp, f);
+            }
+            add_flows(flows, f, &have_flows);
+            memcpy(z, z_end, sizeof z_end);
+            sleeve = sleeve_advance(m, sleeve, r->regime, remaining);
+            finished = 1;
+            break;
+        }
+        {
+            const CamtStepMatrices *sm;
+            double loss;
+            if (full != NULL && tau >= h) {
+                sm = full;
+            } else {
+                camt_step_matrices(model, tau, &m->scratch);
+                sm = &m->scratch;
+            }
+            camt_advance_with_flows(sm, z, z_tmp, f);
+            add_flows(flows, f, &have_flows);
+            memcpy(z, z_tmp, sizeof z_tmp);
+            sleeve = sleeve_advance(m, sleeve, r->regime, tau);
+            elapsed = tau >= remaining ? h : elapsed + tau;
+            sleeve = apply_event(m, kind, sleeve, z, force, t + elapsed, log, &loss);
+            last_event = kind;
+            lock_loss += loss;
+            if (elapsed >= h) {
+                finished = 1;
+                break;
+            }
+        }
+    }
+    if (!finished || log->overflow) {
+        char list[800];
+        size_t len = 0;
+        int k;
+        R(tt, t);
+        R(hh, h);
+        len += (size_t)snprintf(list, sizeof list, "[");
+        for (k = 0; k < log->n && len < sizeof list; ++k)
+            len += (size_t)snprintf(list + len, sizeof list - len, "%s'%s'", k ? ", " : "",
+                                    camt_plant_event_names[log->list[k].kind]);
+        if (len < sizeof list) snprintf(list + len, sizeof list - len, "]");
+        snprintf(m->message, CAMT_MESSAGE_SIZE,
+                 "more than %d mode events in the step at t = %s s (h = %s s): the synchronizer "
+                 "chatters; events: %s", CAMT_PLANT_MAX_SUBSTEPS, tt, hh, list);
+        return CAMT_BAD_STATE;
+    }
+    if (log->n == 0 && lock_loss == 0.0) {
+        int settled = sleeve_equal(&sleeve, &r->sleeve) && r->cone_torque == 0.0;
+        if (settled && ((r->regime == CAMT_REGIME_HUB && sleeve.meshed) ||
+                        (r->regime == CAMT_REGIME_FROZEN && !sleeve.cone_locked))) {
+            m->quiet_valid = 1;
+            m->quiet_sleeve = sleeve;
+            m->quiet_gear = gear;
+            m->quiet_force = force;
+            m->quiet_h = h;
+            m->quiet_mode = r->mode;
+            step_of(m, r->mode, h);
+        }
+    }
+    *sleeve_io = sleeve;
+    *lock_out = lock_loss;
+    return CAMT_OK;
+}
+
+/* ------------------------------------------------------------------ step */
+
+static CamtStatus validate(CamtPlant *m, double t, double h, const double *u)
+{
+    const char *names[3] = {"motor_voltage", "sleeve_force", "road_grade"};
+    const double values[3] = {u[V_IN], u[FORCE_IN], u[GRADE_IN]};
+    double V = u[V_IN], force = u[FORCE_IN], grade = u[GRADE_IN], gear = u[GEAR_IN];
+    double now = m->s.time;
+    int k;
+    char tt[40]; /* repr of t, written on the error paths only */
+    if (!isfinite(t)) {
+        camt_format_double(tt, sizeof tt, t);
+        snprintf(m->message, CAMT_MESSAGE_SIZE, "step time t = %s s is not a finite number", tt);
+        return CAMT_BAD_INPUT;
+    }
+    if (!isfinite(h) || h <= 0) {
+        R(hh, h);
+        snprintf(m->message, CAMT_MESSAGE_SIZE, "step size h = %s s must be a finite number > 0",
+                 hh);
+        return CAMT_BAD_INPUT;
+    }
+    if (fabs(t - now) > CAMT_PLANT_TIME_TOLERANCE * fmax(1.0, fabs(now))) {
+        camt_format_double(tt, sizeof tt, t);
+        R(nn, now);
+        snprintf(m->message, CAMT_MESSAGE_SIZE,
+                 "step time t = %s s %s: the plant is at t = %s s (each step must start where "
+                 "the last one ended)", tt, t < now ? "goes backwards" : "skips ahead", nn);
+        return CAMT_BAD_INPUT;
+    }
+    for (k = 0; k < 3; ++k) {
+        if (!isfinite(values[k])) {
+            camt_format_double(tt, sizeof tt, t);
+            R(vv, values[k]);
+            snprintf(m->message, CAMT_MESSAGE_SIZE,
+                     "input %s = %s at t = %s s is not a finite number", names[k], vv, tt);
+            return CAMT_BAD_INPUT;
+        }
+    }
+    if (fabs(V) > m->p.V_dc) {
+        camt_format_double(tt, sizeof tt, t);
+        R(vv, V);
+        R(vdc, m->p.V_dc);
+        snprintf(m->message, CAMT_MESSAGE_SIZE,
+                 "input motor_voltage = %s V at t = %s s exceeds the supply: |V| must be <= "
+                 "V_dc = %s V (the controller must limit its voltage)", vv, tt, vdc);
+        return CAMT_BAD_INPUT;
+    }
+    if (force < 0.0) {
+        camt_format_double(tt, sizeof tt, t);
+        R(ff, force);
+        snprintf(m->message, CAMT_MESSAGE_SIZE, "input sleeve_force = %s N at t = %s s must be >= 0",
+                 ff, tt);
+        return CAMT_BAD_INPUT;
+    }
+    if (!(fabs(grade) < HALF_PI)) {
+        camt_format_double(tt, sizeof tt, t);
+        R(gg, grade);
+        snprintf(m->message, CAMT_MESSAGE_SIZE,
+                 "input road_grade = %s rad at t = %s s must be in (-pi/2, pi/2)", gg, tt);
+        return CAMT_BAD_INPUT;
+    }
+    if (!(isfinite(gear) && gear == floor(gear) && gear >= 0.0 && gear <= m->n_gears)) {
+        camt_format_double(tt, sizeof tt, t);
+        char gg[40];
+        repr_number(gear, gg, sizeof gg);
+        snprintf(m->message, CAMT_MESSAGE_SIZE,
+                 "input gear_select = %s at t = %s s is not a gear: expected an integer in 0..%d "
+                 "(0 = neutral)", gg, tt, m->n_gears);
+        return CAMT_BAD_INPUT;
+    }
+    return CAMT_OK;
+}
+
+CamtStatus camt_plant_step(CamtPlant *m, double t, double h, const double inputs[CAMT_PLANT_N_INPUTS])
+{
+    const CamtPlantParams *p = &m->p;
+    double V, force, grade, T_grade, a0, v0, lock_loss = 0.0;
+    double z[CAMT_N_AUG], z_out[CAMT_N_AUG], flows[CAMT_N_FLOW_ROWS];
+    double x_new[CAMT_N_STATES];
+    CamtSleeve sleeve;
+    CamtStatus status;
+    EventLog log;
+    int gear, k;
+    status = validate(m, t, h, inputs);
+    if (status != CAMT_OK) return status;
+    V = inputs[V_IN];
+    gear = (int)inputs[GEAR_IN];
+    force = inputs[FORCE_IN];
+    grade = inputs[GRADE_IN];
+    v0 = m->outputs[CAMT_PLANT_OUT_VEHICLE_SPEED];
+    if (grade == m->s.inputs[GRADE_IN]) {
+        T_grade = m->T_grade;
+        a0 = m->outputs[CAMT_PLANT_OUT_VEHICLE_ACCELERATION];
+    } else {
+        T_grade = camt_grade_torque(p, grade);
+        a0 = vehicle_acceleration(p, m->s.x, T_grade + camt_resistance_torque(p, v0, grade));
+    }
+    memcpy(z, m->s.x, sizeof m->s.x);
+    z[CAMT_Z_U + CAMT_U_V] = V;
+    z[CAMT_Z_U + CAMT_U_TSYN] = 0.0;
+    z[CAMT_Z_U + CAMT_U_TGRADE] = T_grade;
+    z[CAMT_Z_U + CAMT_U_TRES] = camt_resistance_torque(p, v0, grade);
+    z[CAMT_Z_SLOPE] = camt_resistance_torque_slope(p, v0, grade) * a0;
+    sleeve = m->s.sleeve;
+    log.n = 0;
+    log.list = m->events;
+    log.overflow = 0;
+    if (m->quiet_valid && sleeve_equal(&sleeve, &m->quiet_sleeve) && gear == m->quiet_gear &&
+        force == m->quiet_force && h == m->quiet_h) {
+        camt_advance_with_flows(step_of(m, m->quiet_mode, h), z, z_out, flows);
+        memcpy(z, z_out, sizeof z);
+    } else {
+        status = integrate(m, z, &sleeve, gear, force, t, h, flows, &lock_loss, &log);
+        if (status != CAMT_OK) {
+            m->n_events = 0;
+            return status;
+        }
+    }
+    memcpy(x_new, z, sizeof x_new);
+    if (coupled(&sleeve)) x_new[CAMT_W2] = m->ratios[sleeve.side] * x_new[CAMT_W3];
+    for (k = 0; k < CAMT_N_STATES; ++k) {
+        if (!isfinite(x_new[k])) {
+            R(tt, t);
+            R(hh, h);
+            snprintf(m->message, CAMT_MESSAGE_SIZE,
+                     "non-finite state after the step at t = %s s (h = %s s)", tt, hh);
+            m->n_events = 0;
+            return CAMT_BAD_STATE;
+        }
+    }
+    /* commit */
+    memcpy(m->s.x, x_new, sizeof x_new);
+    m->s.sleeve = sleeve;
+    m->s.time = t + h;
+    m->s.inputs[V_IN] = V;
+    m->s.inputs[GEAR_IN] = (double)gear;
+    m->s.inputs[FORCE_IN] = force;
+    m->s.inputs[GRADE_IN] = grade;
+    m->T_grade = T_grade;
+    for (k = 0; k < CAMT_N_FLOW_ROWS; ++k) m->s.flows[k] += flows[k];
+    m->s.lock_loss += lock_loss;
+    m->s.cone_torque = z[CAMT_Z_U + CAMT_U_TSYN];
+    m->n_events = log.n;
+    if (log.n) {
+        m->s.n_events += log.n;
+        drop_caches(m);
+    }
+    make_outputs(m);
+    return CAMT_OK;
+}

@@ -1,0 +1,156 @@
+/* The plant core: one step(t, h, inputs) per communication step (plant/plant.py,
+ * plant/synchronizer.py), in C99 over the math of plant_math.h.
+ *
+ * Within a step the transmission mode is fixed between events, and each mode is integrated
+ * exactly (expm of the augmented matrix, Van Loan flow integrals). Events — cone contact,
+ * cone lock, slip reversal, cone slip-out, dog teeth mesh / unmesh, release and re-grab of a
+ * sleeve held by the dog torque, the neutral detent — are located inside the step by an
+ * Illinois bracket on the exact solution. At a lock the generalized momentum about θ3 is
+ * conserved and ΔE_lock is booked as dissipation.
+ *
+ * A model is one struct with no pointers; its complete state is `s` (camt_plant_save /
+ * camt_plant_restore). Everything after `s` is cache, rebuilt on demand. */
+#ifndef CAMT_PLANT_H
+#define CAMT_PLANT_H
+
+#include <stddef.h>
+
+#include "camt_common.h"
+#include "camt_plant_ports.h"
+#include "plant_math.h"
+
+/* More events than this many sub-steps inside one communication step means a chattering
+ * (Zeno) synchronizer: the step is rejected (CAMT_BAD_STATE). */
+#define CAMT_PLANT_MAX_SUBSTEPS 32
+/* A sub-step books at most three events (a slip-out and a lock at its start, one located
+ * inside it). */
+#define CAMT_PLANT_MAX_EVENTS (3 * CAMT_PLANT_MAX_SUBSTEPS)
+/* A step's t may differ from the plant's time by this relative amount (t_k = t0 + k·h). */
+#define CAMT_PLANT_TIME_TOLERANCE 1e-9
+/* Modes: open (cone toward gear g, g = 0 neutral) or closed in gear g. */
+#define CAMT_PLANT_N_MODES (2 * (CAMT_MAX_GEARS + 1))
+
+/* Event kinds; the names are plant.PlantEvent.kind. */
+typedef enum {
+    CAMT_EVENT_CONTACT = 0,   /* free fly reached the cone; detail: sleeve position */
+    CAMT_EVENT_MESH,          /* dog teeth start to carry; detail: sleeve position */
+    CAMT_EVENT_UNMESH,        /* dog teeth let go while returning; detail: sleeve position */
+    CAMT_EVENT_NEUTRAL,       /* the detent caught the sleeve; detail: sleeve position */
+    CAMT_EVENT_LOCK,          /* the cone locked; detail: slip before the lock [rad/s] */
+    CAMT_EVENT_SLIP_REVERSAL, /* the slip crossed zero beyond the static capacity; detail: λ */
+    CAMT_EVENT_CONE_SLIP,     /* a locked cone slipped out; detail: λ [N·m] */
+    CAMT_EVENT_DOG_RELEASE,   /* the dog torque fell below the release torque; detail: λ */
+    CAMT_EVENT_DOG_GRAB,      /* the dog torque rose above it while returning; detail: λ */
+    CAMT_N_EVENT_KINDS
+} CamtPlantEventKind;
+
+static const char *const camt_plant_event_names[CAMT_N_EVENT_KINDS] = {
+    "contact",       "mesh",      "unmesh",      "neutral",  "lock",
+    "slip_reversal", "cone_slip", "dog_release", "dog_grab",
+};
+
+typedef struct {
+    double time; /* [s] */
+    int kind;    /* CamtPlantEventKind */
+    int gear;    /* the sleeve's gear at the event */
+    double detail;
+} CamtPlantEvent;
+
+/* The complete state (POD): what fmi2GetFMUstate saves. */
+typedef struct {
+    double time;                      /* [s] */
+    double x[CAMT_N_STATES];          /* plant/state.py layout */
+    CamtSleeve sleeve;
+    double inputs[CAMT_PLANT_N_INPUTS]; /* held over the last step (gear as exact double) */
+    double flows[CAMT_N_FLOW_ROWS];   /* cumulative energy flows [J], last: Σ dissipations */
+    double lock_loss;                 /* Σ ΔE_lock [J] */
+    double initial_stored;            /* stored energy of the initial state [J] */
+    double cone_torque;               /* T_SYN over the end of the last step [N·m] */
+    double n_events;                  /* events since the start (an exact count) */
+} CamtPlantState;
+
+/* The sleeve's regime over a (sub)step (plant/synchronizer.py Regime). */
+typedef enum {
+    CAMT_REGIME_NEUTRAL = 0,
+    CAMT_REGIME_FREE_FLY,
+    CAMT_REGIME_BLOCKED,
+    CAMT_REGIME_HUB,
+    CAMT_REGIME_HELD,
+    CAMT_REGIME_RETURN,
+    CAMT_REGIME_FROZEN
+} CamtRegime;
+
+/* A critically damped servo x'' = ω²(target − x) − 2ω x' (SleeveServo). */
+typedef struct {
+    double target, omega;
+} CamtSleeveServo;
+
+/* What _resolve decided at a (sub)step start. */
+typedef struct {
+    CamtSleeve sleeve;
+    int regime, mode;
+    double cone_torque, lock_loss;
+    int has_x; /* a lock changed the state: x holds it */
+    double x[CAMT_N_STATES];
+} CamtResolved;
+
+typedef struct {
+    CamtPlantParams p;
+    CamtPlantState s;
+    double outputs[CAMT_PLANT_N_OUTPUTS]; /* port order, at s.time */
+    int n_events;                         /* events located inside the last step */
+    CamtPlantEvent events[CAMT_PLANT_MAX_EVENTS];
+    char message[CAMT_MESSAGE_SIZE];
+
+    /* ---- caches and derived constants (not state) ---- */
+    int n_gears;
+    double ratios[CAMT_MAX_GEARS + 1]; /* 0, i(1), …, i(n) */
+    double lambda_rows[CAMT_MAX_GEARS + 1][CAMT_N_AUG];
+    double cone_static, cone_dynamic; /* per newton of axial force */
+    CamtSleeveServo free_fly, hub, ret;
+    double T_grade; /* grade torque of the held road grade */
+    int model_ready[CAMT_PLANT_N_MODES];
+    CamtModeModel models[CAMT_PLANT_N_MODES];
+    double step_h[CAMT_PLANT_N_MODES]; /* 0: no matrices for the communication step */
+    CamtStepMatrices steps[CAMT_PLANT_N_MODES];
+    /* the last quiet step's resolution, reusable while (sleeve, gear, force) repeat */
+    int resolved_valid;
+    CamtSleeve resolved_sleeve;
+    int resolved_gear;
+    double resolved_force;
+    CamtResolved resolved;
+    /* a step where nothing can happen: key (sleeve, gear, force, h) → mode */
+    int quiet_valid;
+    CamtSleeve quiet_sleeve;
+    int quiet_gear;
+    double quiet_force, quiet_h;
+    int quiet_mode;
+    /* work space of event sub-steps */
+    CamtStepMatrices scratch;
+} CamtPlant;
+
+size_t camt_plant_sizeof(void);
+size_t camt_plant_state_sizeof(void);
+/* Byte offsets of the members a binding reads in place, in this order: s, outputs,
+ * n_events, events, message; returns how many were written (at most n). */
+int camt_plant_offsets(size_t *out, int n);
+
+/* Ranges of PlantParameters' metadata and _check_relations, with Python's messages. */
+CamtStatus camt_plant_check_params(const CamtPlantParams *p, char *message);
+/* plant.consistent_initial_state (gear 0 = neutral; motor_torque NaN: the torque that holds
+ * the speed; motor_speed NaN: the gear-1 synchronous speed in neutral). */
+CamtStatus camt_plant_consistent_initial_state(const CamtPlantParams *p, int gear,
+                                               double vehicle_speed, double motor_torque,
+                                               double road_grade, CamtPlantInitial *out,
+                                               char *message);
+/* Outputs are valid after it. */
+CamtStatus camt_plant_init(CamtPlant *m, const CamtPlantParams *p,
+                           const CamtPlantInitial *initial, double start_time);
+/* Integrate from t to t + h with the inputs held (doubles in port order). */
+CamtStatus camt_plant_step(CamtPlant *m, double t, double h,
+                           const double inputs[CAMT_PLANT_N_INPUTS]);
+void camt_plant_save(const CamtPlant *m, CamtPlantState *out);
+/* Validates the state; outputs recomputed, caches dropped. */
+CamtStatus camt_plant_restore(CamtPlant *m, const CamtPlantState *s);
+
+#endif /* CAMT_PLANT_H */
