@@ -323,7 +323,9 @@ static void pick_pade_structure(double *Am, int n, int *m, int *s)
                                     1.2573361865339437e+19};
     double normA, d4, d6, d8, d10, eta0, eta1, eta2, eta3, eta4, temp;
     int lm;
+    *m = 0;
     *s = 0;
+    if (n < 2 || n > NMAX) return;
     for (int i = 0; i < n; i++) work[i] = 1.0;
     for (int i = 0; i < n2; i++) absA[i] = fabs(Am[i]);
     cm_gemv(n, absA, work, work + n);
@@ -688,6 +690,19 @@ void camt_expm(int n, const double *A, double *out)
             if ((lower == 0 && i > j) || (upper == 0 && j > i)) v = 0.0; /* triu / tril */
             out[i * n + j] = v;
         }
+}
+
+void camt_expm_pade_structure(int n, const double *A, int *m, int *s)
+{
+    double Am[5 * N2MAX];
+    int diagonal = 1;
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++)
+            if (i != j && A[i * n + j] != 0.0) diagonal = 0;
+    *m = *s = 0;
+    if (n == 1 || diagonal) return;
+    memcpy(Am, A, sizeof(double) * (size_t)(n * n));
+    pick_pade_structure(Am, n, m, s);
 }
 
 /* ------------------------------------------------------------------ discretization */

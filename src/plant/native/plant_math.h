@@ -75,6 +75,9 @@ void camt_stored_energy(const CamtPlantParams *p, const double *x, double *kinet
  * (Al-Mohy & Higham 2009 scaling and squaring, Padé 3/5/7/9/13), so that the two agree to
  * round-off. */
 void camt_expm(int n, const double *A, double *out);
+/* The Padé degree m and the scaling s camt_expm picks for A (scipy's pick_pade_structure;
+ * m = 0 for a diagonal or 1 × 1 A, which need none), for tests. */
+void camt_expm_pade_structure(int n, const double *A, int *m, int *s);
 
 /* discretization.py: one mode's augmented dynamics and flow matrices */
 typedef struct {
