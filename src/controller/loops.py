@@ -30,31 +30,74 @@ The speed loop also freezes when the current loop is voltage-limited in the same
 (more torque is not available faster), which keeps the cascade from winding up through the
 inner loop. Bumpless transfer into the speed loop: :meth:`SpeedLoop.start` sets the integral
 so that the first T_ref equals the torque reference applied before the switch.
+
+Implementation: ``src/controller/native/loops.c`` (the loops the controller core runs);
+these classes hold the gains and the loop state in the core's structs and call it, so that
+the loops can be used and tested on their own. Inside a :class:`ShiftController` they are
+views of the core's loop state (``ShiftController._current`` / ``_speed``).
 """
 
 from __future__ import annotations
 
+import ctypes
+
+from . import _native
 from .parameters import ControllerParameters
+
+
+def _gains(params: ControllerParameters, struct, fill):
+    if not isinstance(params, ControllerParameters):
+        raise TypeError(f"params must be ControllerParameters, got {type(params).__name__}")
+    gains = struct()
+    fill(ctypes.byref(_native.param_struct(params)), ctypes.byref(gains))
+    return gains
 
 
 class CurrentLoop:
     """Current PI with back-EMF feed-forward and voltage/current limits (units: V, A, rad/s).
 
     Attributes after :meth:`voltage`: ``integral`` [V] (the R·ω_c·∫e term) and
-    ``saturation`` (+1 at +V_dc, −1 at −V_dc, 0 otherwise).
+    ``saturation`` (+1 at +V_dc, −1 at −V_dc, 0 otherwise); the gains ``Kp`` = L·ω_c,
+    ``Ki`` = R·ω_c and the model values ``R``, ``Ke``, ``KT``, ``V_max``, ``I_max``.
     """
 
-    __slots__ = ("I_max", "KT", "Ke", "Ki", "Kp", "R", "V_max", "integral", "saturation")
+    __slots__ = ("_gains", "_owner", "_state")
 
     def __init__(self, params: ControllerParameters) -> None:
-        self.Kp, self.Ki = params.current_gains
-        self.R = params.R
-        self.Ke = params.Ke
-        self.KT = params.KT
-        self.V_max = params.V_dc
-        self.I_max = params.I_max
-        self.integral = 0.0
-        self.saturation = 0
+        self._gains = _gains(params, _native.CurrentLoopGains, _native.current_loop_gains)
+        self._state = _native.CurrentLoopState()
+        self._owner = None
+
+    @classmethod
+    def _view(cls, params, owner, state) -> CurrentLoop:
+        """A loop on the state struct `state` that lives in `owner` (a controller core)."""
+        loop = cls(params)
+        loop._state, loop._owner = state, owner
+        return loop
+
+    Kp = property(lambda self: self._gains.Kp)
+    Ki = property(lambda self: self._gains.Ki)
+    R = property(lambda self: self._gains.R)
+    Ke = property(lambda self: self._gains.Ke)
+    KT = property(lambda self: self._gains.KT)
+    V_max = property(lambda self: self._gains.V_max)
+    I_max = property(lambda self: self._gains.I_max)
+
+    @property
+    def integral(self) -> float:
+        return self._state.integral
+
+    @integral.setter
+    def integral(self, value: float) -> None:
+        self._state.integral = value
+
+    @property
+    def saturation(self) -> int:
+        return self._state.saturation
+
+    @saturation.setter
+    def saturation(self, value: int) -> None:
+        self._state.saturation = value
 
     def start(self, current: float) -> None:
         """Set the integral to R·I [V], the voltage that holds `current` [A] in steady state.
@@ -62,8 +105,7 @@ class CurrentLoop:
         Used at the first sample, so that a plant started in a consistent state (dI/dt = 0,
         V = R·I + Ke·ω1) sees exactly its holding voltage and no startup transient.
         """
-        self.integral = self.R * current
-        self.saturation = 0
+        _native.current_loop_start(self._gains, self._state, current)
 
     def voltage(self, torque_reference: float, current: float, speed: float, h: float) -> float:
         """Voltage command [V] for a torque reference [N·m] (already within ±KT·I_max).
@@ -71,22 +113,9 @@ class CurrentLoop:
         `current` I [A] and `speed` ω1 [rad/s] are the measurements at t; h [s] is the sample
         period over which the voltage is held. Advances the integral by one sample.
         """
-        e = torque_reference / self.KT - current
-        v = self.Kp * e + self.integral + self.Ke * speed
-        V_max = self.V_max
-        if v > V_max:
-            self.saturation = 1
-            if e < 0.0:
-                self.integral += self.Ki * h * e
-            return V_max
-        if v < -V_max:
-            self.saturation = -1
-            if e > 0.0:
-                self.integral += self.Ki * h * e
-            return -V_max
-        self.saturation = 0
-        self.integral += self.Ki * h * e
-        return v
+        return _native.current_loop_voltage(
+            self._gains, self._state, torque_reference, current, speed, h
+        )
 
 
 class SpeedLoop:
@@ -94,19 +123,54 @@ class SpeedLoop:
 
     Use: :meth:`start` at the switch into speed control, then per sample :meth:`torque`
     (computes T_ref from the measurement at t) followed by :meth:`integrate` (advances the
-    integral once the current loop has reported whether it is voltage-limited).
+    integral once the current loop has reported whether it is voltage-limited). Attributes:
+    ``integral`` [N·m], ``error`` [rad/s], ``saturation``; gains ``Kp`` = 2ζω_s·J_m,
+    ``Ki`` = ω_s²·J_m, and ``J_m``, ``c_m``, ``T_max``.
     """
 
-    __slots__ = ("J_m", "Ki", "Kp", "T_max", "c_m", "error", "integral", "saturation")
+    __slots__ = ("_gains", "_owner", "_state")
 
     def __init__(self, params: ControllerParameters) -> None:
-        self.Kp, self.Ki = params.speed_gains
-        self.J_m = params.J_m
-        self.c_m = params.c_m
-        self.T_max = params.max_torque
-        self.integral = 0.0
-        self.error = 0.0
-        self.saturation = 0
+        self._gains = _gains(params, _native.SpeedLoopGains, _native.speed_loop_gains)
+        self._state = _native.SpeedLoopState()
+        self._owner = None
+
+    @classmethod
+    def _view(cls, params, owner, state) -> SpeedLoop:
+        """A loop on the state struct `state` that lives in `owner` (a controller core)."""
+        loop = cls(params)
+        loop._state, loop._owner = state, owner
+        return loop
+
+    Kp = property(lambda self: self._gains.Kp)
+    Ki = property(lambda self: self._gains.Ki)
+    J_m = property(lambda self: self._gains.J_m)
+    c_m = property(lambda self: self._gains.c_m)
+    T_max = property(lambda self: self._gains.T_max)
+
+    @property
+    def integral(self) -> float:
+        return self._state.integral
+
+    @integral.setter
+    def integral(self, value: float) -> None:
+        self._state.integral = value
+
+    @property
+    def error(self) -> float:
+        return self._state.error
+
+    @error.setter
+    def error(self, value: float) -> None:
+        self._state.error = value
+
+    @property
+    def saturation(self) -> int:
+        return self._state.saturation
+
+    @saturation.setter
+    def saturation(self, value: int) -> None:
+        self._state.saturation = value
 
     def start(
         self, torque_now: float, reference: float, reference_rate: float, speed: float
@@ -116,33 +180,15 @@ class SpeedLoop:
         `reference` ω_ref [rad/s], `reference_rate` ω_ref' [rad/s²] and `speed` ω1 [rad/s] are
         the values of the first speed-loop sample.
         """
-        e = reference - speed
-        self.integral = torque_now - (self.J_m * reference_rate + self.c_m * speed + self.Kp * e)
-        self.error = e
-        self.saturation = 0
+        _native.speed_loop_start(
+            self._gains, self._state, torque_now, reference, reference_rate, speed
+        )
 
     def torque(self, reference: float, reference_rate: float, speed: float) -> float:
         """T_ref [N·m] = J_m·ω_ref' + c_m·ω1 + Kp·e + ∫Ki·e, limited to ±KT·I_max."""
-        e = reference - speed
-        self.error = e
-        torque = self.J_m * reference_rate + self.c_m * speed + self.Kp * e + self.integral
-        limit = self.T_max
-        if torque > limit:
-            self.saturation = 1
-            return limit
-        if torque < -limit:
-            self.saturation = -1
-            return -limit
-        self.saturation = 0
-        return torque
+        return _native.speed_loop_torque(self._gains, self._state, reference, reference_rate, speed)
 
     def integrate(self, h: float, inner_saturation: int) -> None:
         """Advance the integral over h [s]; frozen while pushing into the torque limit or into
         the current loop's voltage limit (`inner_saturation` = +1/−1/0)."""
-        e = self.error
-        if e > 0.0:
-            if self.saturation > 0 or inner_saturation > 0:
-                return
-        elif e < 0.0 and (self.saturation < 0 or inner_saturation < 0):
-            return
-        self.integral += self.Ki * h * e
+        _native.speed_loop_integrate(self._gains, self._state, h, inner_saturation)

@@ -25,24 +25,21 @@ Shift profiles built on it:
 
 Eq 18 as printed steps at stage entry and ends off target; the corrected form starts at the
 measured motor speed and ends at the synchronous speed i_T·ω_f of the target gear.
+
+Implementation: ``src/controller/native/profiles.c``, the functions the controller core
+uses; these are their Python entry points (scalars; NaN refused here).
 """
 
 from __future__ import annotations
 
-import math
+import ctypes
 
-#: s at which |dψ/ds| is largest, 3^(−1/4).
-PSI_STEEPEST_S = 3.0**-0.25
-#: max |dψ/ds| on [0, 1]; a profile of duration t_stage has max slope PSI_MAX_SLOPE/t_stage.
-PSI_MAX_SLOPE = (2.0 * PSI_STEEPEST_S * math.e * math.exp(-1.0 / (1.0 - PSI_STEEPEST_S**2))) / (
-    1.0 - PSI_STEEPEST_S**2
-) ** 2
+from . import _native
 
-_E = math.e
-_exp = math.exp
-# Below this exponent exp() underflows to 0.0 (smallest subnormal is exp(−744.44)); the
-# profile is returned as exactly 0 there, which also keeps dψ/ds = ψ·(…) free of 0·inf.
-_EXP_FLOOR = -745.0
+_psi = _native.psi
+_psi_and_slope = _native.psi_and_slope
+_c_double = ctypes.c_double
+_byref = ctypes.byref
 
 
 def psi(s: float) -> float:
@@ -50,16 +47,10 @@ def psi(s: float) -> float:
 
     Raises ValueError for s = NaN (a NaN time would otherwise leak into the torque command).
     """
-    if s <= 0.0:
-        return 1.0
-    if s >= 1.0:
-        return 0.0
+    s = float(s)
     if s != s:
         raise ValueError("psi: the normalized stage time s is NaN")
-    x = -1.0 / (1.0 - s * s)
-    if x < _EXP_FLOOR:
-        return 0.0
-    return _E * _exp(x)
+    return _psi(s)
 
 
 def psi_slope(s: float) -> float:
@@ -69,18 +60,18 @@ def psi_slope(s: float) -> float:
 
 def psi_and_slope(s: float) -> tuple[float, float]:
     """(ψ(s), dψ/ds) with one exp() — the speed-sync stage needs both every sample."""
-    if s <= 0.0:
-        return 1.0, 0.0
-    if s >= 1.0:
-        return 0.0, 0.0
+    s = float(s)
     if s != s:
         raise ValueError("psi_and_slope: the normalized stage time s is NaN")
-    u = 1.0 - s * s
-    x = -1.0 / u
-    if x < _EXP_FLOOR:
-        return 0.0, 0.0
-    p = _E * _exp(x)
-    return p, -2.0 * s * p / (u * u)
+    slope = _c_double()
+    p = _psi_and_slope(s, _byref(slope))
+    return p, slope.value
+
+
+#: s at which |dψ/ds| is largest, 3^(−1/4).
+PSI_STEEPEST_S = 3.0**-0.25
+#: max |dψ/ds| on [0, 1]; a profile of duration t_stage has max slope PSI_MAX_SLOPE/t_stage.
+PSI_MAX_SLOPE = -psi_slope(PSI_STEEPEST_S)
 
 
 def torque_release(t: float, t0: float, duration: float, T0: float) -> float:
@@ -88,7 +79,7 @@ def torque_release(t: float, t0: float, duration: float, T0: float) -> float:
 
     t, t0 and duration in s; T0 [N·m] is the torque reference at the start of the release.
     """
-    return T0 * psi((t - t0) / duration)
+    return _native.torque_release(t, t0, duration, T0)
 
 
 def torque_reinstate(t: float, t0: float, duration: float, B: float) -> float:
@@ -96,7 +87,7 @@ def torque_reinstate(t: float, t0: float, duration: float, B: float) -> float:
 
     B [N·m] is the torque to reach at the end (the driver's demand).
     """
-    return B * (1.0 - psi((t - t0) / duration))
+    return _native.torque_reinstate(t, t0, duration, B)
 
 
 def speed_reference(
@@ -109,5 +100,6 @@ def speed_reference(
     [rad/s]. The second value is the profile part of dω1_ref/dt, Δω0·ψ'(s)/duration, used
     as the speed loop's acceleration feed-forward.
     """
-    p, dp = psi_and_slope((t - t0) / duration)
-    return i_T * wheel_speed_filtered + dw0 * p, dw0 * dp / duration
+    rate = _c_double()
+    ref = _native.speed_reference(t, t0, duration, i_T, wheel_speed_filtered, dw0, _byref(rate))
+    return ref, rate.value

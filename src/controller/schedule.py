@@ -8,19 +8,19 @@ In gear g (1-based) with filtered wheel speed ω_f [rad/s]:
 with down[k] < up[k] for every k (checked by ControllerParameters), so that the speed band
 between a downshift and the following upshift (and vice versa) is never empty and the
 vehicle-speed dip of a shift cannot trigger the opposite shift.
+
+Implementation: ``camt_scheduled_gear`` in ``src/controller/native/profiles.c``.
 """
 
 from __future__ import annotations
+
+from . import _native
 
 
 def scheduled_gear(
     engaged_gear: int, wheel_speed: float, up: tuple[float, ...], down: tuple[float, ...]
 ) -> int:
     """The gear the schedule asks for, or 0 if it asks for no shift (also in neutral)."""
-    if engaged_gear <= 0:
-        return 0
-    if engaged_gear <= len(up) and wheel_speed > up[engaged_gear - 1]:
-        return engaged_gear + 1
-    if engaged_gear >= 2 and wheel_speed < down[engaged_gear - 2]:
-        return engaged_gear - 1
-    return 0
+    c_up = (_native.c_double * max(1, len(up)))(*up)
+    c_down = (_native.c_double * max(1, len(down)))(*down)
+    return _native.scheduled_gear(engaged_gear, wheel_speed, len(up), c_up, len(down), c_down)

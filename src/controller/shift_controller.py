@@ -49,39 +49,57 @@ gear g; 0 means no request (so holding a value is not a new request). Rules:
 
 The automatic schedule (``auto_shift``, off by default) requests gears only while driving in
 gear with nothing queued; an explicit request edge in the same sample takes precedence.
+
+Implementation: the C core ``src/controller/native`` (docs/NATIVE.md), the one
+implementation that this class and the native FMU call; this module is its Python face. It
+keeps what only Python can check (argument types: a bool or a str is not a number) and the
+Python-side objects (the event list, the SampleRateWarning, the state as a JSON dict). Two
+ways to step it:
+
+* :meth:`ShiftController.step` — ``ControllerOutputs`` from a ``ControllerInputs`` (or any
+  8-sequence): the general API, about a microsecond per call;
+* :meth:`ShiftController.step_array` — the orchestrator's path: the inputs as an array of
+  8 doubles (Integer ports as exact doubles), written into :attr:`ShiftController.input_array`
+  (or passed), the outputs as a live numpy view :attr:`ShiftController.output_array`.
 """
 
 from __future__ import annotations
 
+import ctypes
 import math
 import numbers
+import struct
 import warnings
 from collections.abc import Sequence
 from typing import Any
 
-from .errors import ControllerInputError, SampleRateWarning
+import numpy as np
+
+from . import _native
+from .errors import ControllerInputError, ControllerParameterError, SampleRateWarning
 from .loops import CurrentLoop, SpeedLoop
 from .parameters import ControllerParameters
 from .ports import INPUT_PORTS, ControllerOutputs
-from .profiles import psi, psi_and_slope
-from .schedule import scheduled_gear
-from .stages import (
-    DISENGAGE,
-    DRIVING,
-    ENGAGE,
-    FAULT,
-    REINSTATE,
-    RELEASE,
-    SPEED_SYNC,
-    STAGE_NAMES,
-    ControllerEvent,
-)
+from .stages import FAULT, ControllerEvent
 
 _new_tuple = tuple.__new__
 _INPUT_NAMES = tuple(p.name for p in INPUT_PORTS)
-_REAL_INPUTS = tuple(p.name for p in INPUT_PORTS if p.type == "Real")
-# Relative round-off allowed when checking that a step starts where the previous one ended.
-_TIME_RTOL = 1e-9
+_UNITS = {p.name: p.unit for p in INPUT_PORTS}
+_INTEGER_INPUTS = frozenset(p.name for p in INPUT_PORTS if p.type == "Integer")
+_N_IN = len(_INPUT_NAMES)
+# the io buffer of camt_controller_step_io: t, h, inputs, then the outputs (Integer ports as
+# int64, so that they unpack as Python ints)
+_IO_OUTPUTS = 2 + _N_IN
+_pack = struct.Struct(f"{_IO_OUTPUTS}d").pack_into
+_unpack = struct.Struct("dqdqdd").unpack_from
+_OUT_OFFSET = 8 * _IO_OUTPUTS
+_STATUS = 7
+_WARNING = _native.SAMPLE_RATE_WARNING
+#: the scalar members of the core's state, as get_state names them
+_STATE_SCALARS = (
+    "started", "stage", "t_min", "t_last", "h", "alpha", "t0", "shift_t0", "w_f", "T_prev",
+    "T0", "i_T", "dw0", "last_request", "last_shift_duration", "gear_from", "target", "queued",
+)  # fmt: skip
 
 
 class ShiftController:
@@ -98,110 +116,104 @@ class ShiftController:
         self.params = p
         #: event log: (time, from_stage, to_stage, reason) records, oldest first
         self.events: list[ControllerEvent] = []
-        self._ratios = tuple(r * p.final_drive for r in p.gear_ratios)
-        self._n_gears = len(self._ratios)
-        self._T_max = p.max_torque
-        self._KT = p.KT
-        self._F_cmd = p.sleeve_force_command
-        self._current = CurrentLoop(p)
-        self._speed = SpeedLoop(p)
-        self._h = math.nan  # sample period the h-dependent constants were computed for
-        self._alpha = 1.0
-        self._init_state()
-
-    def _init_state(self) -> None:
-        self._started = False
-        self._t_min = -math.inf  # earliest t accepted by the next step
-        self._t_last = math.nan
-        self._stage = DRIVING
-        self._t0 = 0.0  # entry time of the current stage [s]
-        self._shift_t0 = 0.0  # start time of the current shift [s]
-        self._w_f = 0.0  # filtered wheel speed ω_f [rad/s]
-        self._T_prev = 0.0  # torque reference of the previous sample [N·m]
-        self._T0 = 0.0  # torque at the start of the release [N·m]
-        self._gear_from = 0
-        self._target = 0
-        self._i_T = 0.0  # total ratio of the target gear
-        self._dw0 = 0.0  # Δω0 = ω1(t0) − i_T·ω_f(t0) [rad/s]
-        self._queued = 0
-        self._last_request = 0
-        self._fault_reason = ""
-        self.last_shift_duration = math.nan
-        self._current.integral = 0.0
-        self._current.saturation = 0
-        self._speed.integral = 0.0
-        self._speed.saturation = 0
+        self._model = _model(p)
+        self._ptr = self._model.ptr
+        self._io = (ctypes.c_double * (_IO_OUTPUTS + len(ControllerOutputs._fields)))()
+        self._iop = ctypes.addressof(self._io)
+        self._c_step = _native.step_io
+        self._h = math.nan  # the sample period of the core's h-dependent constants
+        # views of the core's loop states (for inspection)
+        self._current = CurrentLoop._view(p, self._model, self._model.state.current)
+        self._speed = SpeedLoop._view(p, self._model, self._model.state.speed)
 
     # ----------------------------------------------------------------- public state
     @property
     def stage(self) -> int:
         """Current stage code (see :mod:`controller.stages`)."""
-        return self._stage
+        return self._model.state.stage
 
     @property
     def target_gear(self) -> int:
         """Target gear of the running (or last) shift, 0 before the first shift."""
-        return self._target
+        return self._model.state.target
 
     @property
     def queued_gear(self) -> int:
         """Gear of the queued request, 0 if none."""
-        return self._queued
+        return self._model.state.queued
 
     @property
     def fault_reason(self) -> str:
         """Why the controller is in fault ("" if it is not)."""
-        return self._fault_reason if self._stage == FAULT else ""
+        s = self._model.state
+        return s.fault_reason.decode() if s.stage == FAULT else ""
 
     @property
     def filtered_wheel_speed(self) -> float:
         """ω_f [rad/s] after the last step."""
-        return self._w_f
+        return self._model.state.w_f
+
+    @property
+    def last_shift_duration(self) -> float:
+        """Duration [s] of the last completed shift, from its request to the end of stage 5
+        (NaN before the first)."""
+        return self._model.state.last_shift_duration
+
+    @property
+    def input_array(self) -> np.ndarray:
+        """The inputs :meth:`step_array` reads when called without inputs: 8 doubles in port
+        order (Integer ports as exact doubles), owned by the controller; write into it."""
+        return self._model.inputs
+
+    @property
+    def output_array(self) -> np.ndarray:
+        """The outputs of the last step as a live view (port order, Integer ports as
+        doubles); overwritten by the next step."""
+        return self._model.outputs
 
     def reset(self) -> None:
         """Back to the state of a new controller (driving, loops re-initialized at the next
         step, no queued request, no time history); the only way out of the fault stage.
         The event log is kept and records the reset."""
-        t = self._t_last
-        stage = self._stage
-        self._init_state()
-        self.events.append(ControllerEvent(t, stage, DRIVING, "reset"))
-
-    #: every attribute that changes while the controller runs (its complete state)
-    _STATE_FIELDS = (
-        "_started", "_t_min", "_t_last", "_stage", "_t0", "_shift_t0", "_w_f", "_T_prev",
-        "_T0", "_gear_from", "_target", "_i_T", "_dw0", "_queued", "_last_request",
-        "_fault_reason", "last_shift_duration", "_h", "_alpha",
-    )  # fmt: skip
+        self._model.reset()
+        self._log_events()
 
     def get_state(self) -> dict[str, Any]:
         """The complete internal state, JSON-serializable (non-finite floats as strings).
 
         Saved and restored with :meth:`set_state`, the controller continues bit for bit.
         """
-        values = {name: _encode(getattr(self, name)) for name in self._STATE_FIELDS}
-        values["current_loop"] = [self._current.integral, self._current.saturation]
-        values["speed_loop"] = [self._speed.integral, self._speed.error, self._speed.saturation]
+        s = self._model.state
+        values = {name: _encode(getattr(s, name)) for name in _STATE_SCALARS}
+        values["current_loop"] = [_encode(s.current.integral), s.current.saturation]
+        values["speed_loop"] = [_encode(s.speed.integral), _encode(s.speed.error),
+                                s.speed.saturation]  # fmt: skip
+        values["fault_reason"] = s.fault_reason.decode()
+        values["outputs"] = [_encode(v) for v in s.outputs]
         values["n_events"] = len(self.events)
         return values
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state from :meth:`get_state`; events logged after it are dropped."""
+        new = _native.State()
         try:
-            decoded = {name: _decode(state[name]) for name in self._STATE_FIELDS}
-            ci, cs = state["current_loop"]
-            si, se, ss = state["speed_loop"]
+            for name in _STATE_SCALARS:
+                setattr(new, name, _decode(state[name]))
+            new.current.integral, new.current.saturation = state["current_loop"]
+            new.speed.integral, new.speed.error, new.speed.saturation = (
+                _decode(v) for v in state["speed_loop"]
+            )
+            new.fault_reason = state["fault_reason"].encode()
+            outputs = [_decode(v) for v in state["outputs"]]
+            if len(outputs) != len(new.outputs):
+                raise ValueError(f"{len(outputs)} outputs")
+            new.outputs[:] = outputs
             n_events = int(state["n_events"])
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise ControllerInputError(f"not a controller state: {exc!r}") from None
-        for name, value in decoded.items():
-            setattr(self, name, value)
-        self._current.integral, self._current.saturation = float(ci), int(cs)
-        self._speed.integral, self._speed.error, self._speed.saturation = (
-            float(si),
-            float(se),
-            int(ss),
-        )
+        if self._model.restore(new) != _native.OK:
+            raise ControllerInputError(f"not a controller state: {self._model.message}")
+        self._h = new.h
         del self.events[n_events:]
 
     # ----------------------------------------------------------------- the step
@@ -213,318 +225,141 @@ class ShiftController:
         Real ports take any finite real number, the Integer ports an integral value.
         Raises :class:`ControllerInputError` (state unchanged) on invalid t, h or inputs.
         """
-        # ---- validation (fast path: one sum catches every NaN/inf among the reals) ----
         try:
             w1, i_m, ww, w3, eg, xs, Td, req = inputs
-            total = t + h + w1 + i_m + ww + w3 + xs + Td
-        except (TypeError, ValueError):
-            total = math.nan
-        if (
-            total - total != 0.0
-            or not h > 0.0
-            or t < self._t_min
-            or type(eg) is not int
-            or type(req) is not int
-            or eg < 0
-            or eg > self._n_gears
-        ):
-            t, h, (w1, i_m, ww, w3, eg, xs, Td, req) = self._validate_slow(t, h, inputs)
+            if h != self._h or eg.__class__ is not int or req.__class__ is not int:
+                raise TypeError  # a new sample period, or the types need a closer look
+            _pack(self._io, 0, t, h, w1, i_m, ww, w3, eg, xs, Td, req)
+        except (TypeError, ValueError, OverflowError, struct.error):
+            return self._step_checked(t, h, inputs)
+        rc = self._c_step(self._ptr, self._iop)
+        if rc:
+            self._after(rc)
+        return _new_tuple(ControllerOutputs, _unpack(self._io, _OUT_OFFSET))
+
+    def step_array(self, t: float, h: float, inputs: Any = None) -> np.ndarray:
+        """The step on an array: `inputs` are 8 numbers in port order (Integer ports as exact
+        doubles), or None for the values already in :attr:`input_array`. Returns
+        :attr:`output_array` (a live view, overwritten by the next step). Same checks, errors,
+        events and warnings as :meth:`step`.
+        """
+        model = self._model
+        if inputs is not None:
+            try:
+                model.inputs[:] = inputs
+            except (TypeError, ValueError) as exc:
+                raise ControllerInputError(
+                    f"inputs must be {_N_IN} numbers in port order ({', '.join(_INPUT_NAMES)}), "
+                    f"got {inputs!r}: {exc}"
+                ) from None
         if h != self._h:
-            self._set_sample_period(h)
-
-        # ---- validated: the state changes from here on ----
-        if not self._started:
-            self._start(t, i_m, ww)
-        wf = self._w_f + self._alpha * (ww - self._w_f)
-        self._w_f = wf
-        if req != self._last_request:
-            self._last_request = req
-            if req != 0:
-                self._request(t, req, eg)
-
-        stage = self._stage
-        if stage == DRIVING:
-            if self._queued or self.params.auto_shift:
-                stage = self._drive_requests(t, eg, wf, w1)
-        elif stage != FAULT:
-            stage = self._advance(t, eg, xs, w1, i_m, wf)
-
-        # ---- references and commands of the stage ----
-        wref = w1
-        if stage == DRIVING:
-            tq = Td if eg else 0.0  # in neutral a torque demand would only race the motor
-            gsel = eg
-            F = 0.0
-        elif stage == SPEED_SYNC:
-            t_spd = self.params.t_speed
-            p, dp = psi_and_slope((t - self._t0) / t_spd)
-            dw0 = self._dw0
-            wref = self._i_T * wf + dw0 * p
-            tq = self._speed.torque(wref, dw0 * dp / t_spd, w1)
-            gsel = 0
-            F = self._F_cmd
-        elif stage == RELEASE:
-            tq = self._T0 * psi((t - self._t0) / self.params.t_release)
-            gsel = self._gear_from
-            F = 0.0
-        elif stage == REINSTATE:
-            tq = Td * (1.0 - psi((t - self._t0) / self.params.t_reinstate))
-            gsel = self._target
-            F = self._F_cmd
-        elif stage == ENGAGE:
-            tq = 0.0
-            gsel = self._target
-            F = self._F_cmd
-        else:  # DISENGAGE and FAULT: no torque, pull the sleeve to neutral
-            tq = 0.0
-            gsel = 0
-            F = self._F_cmd
-
-        limit = self._T_max
-        if tq > limit:
-            tq = limit
-        elif tq < -limit:
-            tq = -limit
-        current = self._current
-        V = current.voltage(tq, i_m, w1, h)
-        if stage == SPEED_SYNC:
-            self._speed.integrate(h, current.saturation)
-
-        self._T_prev = tq
-        self._t_last = t
-        self._t_min = t + h - _TIME_RTOL * (abs(t) + h)
-        return _new_tuple(ControllerOutputs, (V, gsel, F, stage, tq, wref))
-
-    # ----------------------------------------------------------------- validation
-    def _validate_slow(self, t: Any, h: Any, inputs: Any) -> tuple[float, float, tuple]:
-        """Name the first invalid value and raise, or return the normalized values."""
-        try:
-            values = tuple(inputs)
-        except TypeError:
-            values = None
-        if values is None or len(values) != len(_INPUT_NAMES):
-            raise ControllerInputError(
-                f"inputs must be a ControllerInputs (or a sequence of {len(_INPUT_NAMES)} values: "
-                f"{', '.join(_INPUT_NAMES)}), got {inputs!r}"
-            )
-        named = dict(zip(_INPUT_NAMES, values, strict=True))
-        t = _real("t", t, "s")
-        h = _real("h", h, "s")
-        if not h > 0.0:
-            raise ControllerInputError(f"step size h = {h!r} s must be > 0")
-        if t < self._t_min:
-            t_end = self._t_last + self._h
-            raise ControllerInputError(
-                f"t = {t!r} s is before the end of the previous step (t = {self._t_last!r} s "
-                f"+ h = {self._h!r} s = {t_end!r} s): time must not go backwards"
-            )
-        units = {port.name: port.unit for port in INPUT_PORTS}
-        for name in _REAL_INPUTS:
-            named[name] = _real(name, named[name], units[name])
-        eg = _integer("engaged_gear", named["engaged_gear"])
-        if not 0 <= eg <= self._n_gears:
-            raise ControllerInputError(
-                f"input 'engaged_gear' = {eg!r} is out of range: allowed 0 (none) .. "
-                f"{self._n_gears}"
-            )
-        named["engaged_gear"] = eg
-        named["gear_request"] = _integer("gear_request", named["gear_request"])
-        return t, h, tuple(named[name] for name in _INPUT_NAMES)
-
-    def _set_sample_period(self, h: float) -> None:
-        """Recompute the h-dependent constants; warn if ω_c·h exceeds max_omega_c_h."""
-        p = self.params
-        wch = p.omega_c * h
-        if wch > p.max_omega_c_h:
-            warnings.warn(
-                SampleRateWarning(
-                    f"controller stepped with h = {h!r} s: omega_c*h = {wch:.3g} exceeds "
-                    f"max_omega_c_h = {p.max_omega_c_h:g} (omega_c = {p.omega_c:g} rad/s); the "
-                    "discrete current loop with one sample of delay loses its damping and goes "
-                    f"unstable near omega_c*h = 1. Use h <= {p.max_omega_c_h / p.omega_c:.3g} s."
-                ),
-                stacklevel=3,
-            )
-        tau = p.wheel_filter_time_constant
-        self._alpha = 1.0 - math.exp(-h / tau) if tau > 0.0 else 1.0
-        self._h = h
-
-    # ----------------------------------------------------------------- stage machine
-    def _start(self, t: float, current: float, wheel_speed: float) -> None:
-        """First sample: no startup transient from a consistent initial state."""
-        self._started = True
-        self._w_f = wheel_speed
-        self._current.start(current)
-        self._T_prev = self._KT * current
-        self._t0 = t
-
-    def _enter(self, t: float, stage: int, reason: str) -> int:
-        self.events.append(ControllerEvent(t, self._stage, stage, reason))
-        self._stage = stage
-        self._t0 = t
-        return stage
-
-    def _fault(self, t: float, reason: str) -> int:
-        self._queued = 0
-        self._fault_reason = f"{STAGE_NAMES[self._stage]}: {reason}"
-        return self._enter(t, FAULT, self._fault_reason)
-
-    def _log(self, t: float, reason: str) -> None:
-        self.events.append(ControllerEvent(t, self._stage, self._stage, reason))
-
-    def _request(self, t: float, gear: int, engaged: int) -> None:
-        """Apply the request rules (module docstring) to a new gear_request value."""
-        n = self._n_gears
-        if not 1 <= gear <= n:
-            self._log(t, f"request for gear {gear} rejected: no such gear (1..{n})")
-        elif self._stage == FAULT:
-            self._log(t, f"request for gear {gear} rejected: in fault, reset() first")
-        elif self._stage == DRIVING:
-            if gear == engaged:
-                self._log(t, f"request for gear {gear} ignored: already engaged")
-            else:
-                self._queued = gear  # started by _drive_requests in this same sample
-        elif gear == self._target:
-            cancelled = (
-                f"; queued request for gear {self._queued} cancelled" if self._queued else ""
-            )
-            self._queued = 0
-            self._log(t, f"request for gear {gear}: the running shift targets it{cancelled}")
+            t, h = _real("t", t, "s"), _real("h", h, "s")
+            rc = self._first_with(h, lambda: model.step_inputs(t, h), stacklevel=3)
         else:
-            replaced = f" (replaces gear {self._queued})" if self._queued else ""
-            self._queued = gear
-            self._log(
-                t,
-                f"request for gear {gear} queued{replaced} until the shift to gear "
-                f"{self._target} completes",
+            try:
+                rc = model.step_inputs(t, h)
+            except ctypes.ArgumentError:
+                rc = model.step_inputs(_real("t", t, "s"), h)
+        if rc:
+            self._after(rc)
+        return model.outputs
+
+    # ----------------------------------------------------------------- helpers
+    def _step_checked(self, t: Any, h: Any, inputs: Any) -> ControllerOutputs:
+        """The step after the Python-only checks (types, shape); numbers are the core's."""
+        t, h, values = _normalize(t, h, inputs)
+        _pack(self._io, 0, t, h, *values)
+        if h != self._h:
+            rc = self._first_with(h, lambda: self._c_step(self._ptr, self._iop))
+        else:
+            rc = self._c_step(self._ptr, self._iop)
+        if rc:
+            self._after(rc)
+        return _new_tuple(ControllerOutputs, _unpack(self._io, _OUT_OFFSET))
+
+    def _first_with(self, h: float, call, stacklevel: int = 4) -> int:
+        """A step with a new sample period: pass the SampleRateWarning on, and undo the step
+        if the warning is raised as an error (the state is then unchanged)."""
+        saved = self._model.save()
+        rc = call()
+        if rc & _STATUS == _native.OK:
+            if rc & _WARNING:
+                try:
+                    warnings.warn(SampleRateWarning(self._model.message), stacklevel=stacklevel)
+                except BaseException:
+                    self._model.restore(saved)
+                    raise
+            self._h = h
+        return rc
+
+    def _after(self, rc: int) -> None:
+        if rc & _STATUS:
+            raise ControllerInputError(self._model.message)
+        if rc >> 4:
+            self._log_events()
+
+    def _log_events(self) -> None:
+        self.events.extend(ControllerEvent(*e) for e in self._model.events())
+
+
+def _model(params: ControllerParameters) -> _native.Model:
+    for name in ("gear_ratios", "upshift_wheel_speeds", "downshift_wheel_speeds"):
+        n = len(getattr(params, name))
+        if n > _native.codegen.MAX_TUPLE:
+            raise ControllerParameterError(
+                f"controller parameter {name!r} has {n} entries: the controller core holds at "
+                f"most {_native.codegen.MAX_TUPLE}"
             )
+    try:
+        return _native.Model(params)
+    except ValueError as exc:  # the core's check (the dataclass's checks passed)
+        raise ControllerParameterError(str(exc)) from None
 
-    def _drive_requests(self, t: float, engaged: int, wf: float, w1: float) -> int:
-        """While driving: start the queued shift, or ask the automatic schedule."""
-        p = self.params
-        gear = self._queued
-        self._queued = 0
-        if not gear:
-            gear = scheduled_gear(engaged, wf, p.upshift_wheel_speeds, p.downshift_wheel_speeds)
-            if not gear or self._ratios[gear - 1] * wf > p.max_motor_speed:
-                return DRIVING
-            self._log(t, f"automatic schedule requests gear {gear} at wheel speed {wf:.4g} rad/s")
-        if gear == engaged:
-            self._log(t, f"request for gear {gear} ignored: already engaged")
-            return DRIVING
-        i_T = self._ratios[gear - 1]
-        if i_T * wf > p.max_motor_speed:
-            self._log(
-                t,
-                f"request for gear {gear} rejected: synchronous motor speed {i_T * wf:.4g} rad/s "
-                f"exceeds max_motor_speed = {p.max_motor_speed:g} rad/s",
-            )
-            return DRIVING
-        self._gear_from = engaged
-        self._target = gear
-        self._i_T = i_T
-        self._shift_t0 = t
-        if engaged == 0:
-            return self._enter_speed_sync(t, w1, wf, f"shift 0->{gear} from neutral")
-        self._T0 = self._T_prev
-        return self._enter(t, RELEASE, f"shift {engaged}->{gear} started")
 
-    def _enter_speed_sync(self, t: float, w1: float, wf: float, reason: str) -> int:
-        # Δω0 makes the reference start at the measured motor speed (eq 18 corrected);
-        # ψ'(0) = 0, so the first reference rate is 0 and the loop starts bumplessly.
-        self._dw0 = w1 - self._i_T * wf
-        self._speed.start(self._T_prev, self._i_T * wf + self._dw0, 0.0, w1)
-        return self._enter(t, SPEED_SYNC, reason)
-
-    def _advance(self, t: float, eg: int, xs: float, w1: float, i_m: float, wf: float) -> int:
-        """Exit condition, gear check and timeout of the current shift stage."""
-        p = self.params
-        stage = self._stage
-        elapsed = t - self._t0
-        if stage == RELEASE:
-            if eg != self._gear_from:
-                return self._fault(t, f"gear {self._gear_from} lost (engaged_gear = {eg})")
-            if elapsed / p.t_release >= 1.0 and abs(self._KT * i_m) <= p.release_torque_tolerance:
-                return self._enter(t, DISENGAGE, "torque released")
-            if elapsed > p.t_release + p.release_timeout_margin:
-                return self._fault(
-                    t,
-                    f"timeout after {elapsed:.4g} s: motor torque KT*I = {self._KT * i_m:.4g} N.m "
-                    f"did not fall below {p.release_torque_tolerance:g} N.m",
-                )
-        elif stage == DISENGAGE:
-            if eg == 0 and xs <= p.sleeve_neutral_position:
-                return self._enter_speed_sync(t, w1, wf, "sleeve in neutral")
-            if elapsed > p.disengage_timeout:
-                return self._fault(
-                    t,
-                    f"timeout after {elapsed:.4g} s: sleeve did not reach neutral "
-                    f"(engaged_gear = {eg}, sleeve_position = {xs:.4g} m)",
-                )
-        elif stage == SPEED_SYNC:
-            slip = w1 - self._i_T * wf
-            if eg != 0:
-                return self._fault(t, f"gear {eg} engaged during speed sync")
-            if elapsed / p.t_speed >= 1.0 and abs(slip) < p.sync_slip_tolerance:
-                return self._enter(t, ENGAGE, f"speeds synchronized (slip {slip:.3g} rad/s)")
-            if elapsed > p.t_speed + p.speed_sync_timeout_margin:
-                return self._fault(
-                    t,
-                    f"timeout after {elapsed:.4g} s: slip {slip:.4g} rad/s not within "
-                    f"{p.sync_slip_tolerance:g} rad/s",
-                )
-        elif stage == ENGAGE:
-            target = self._target
-            if eg == target and xs >= p.sleeve_engaged_position:
-                return self._enter(t, REINSTATE, f"gear {target} engaged")
-            if eg not in (0, target):
-                return self._fault(t, f"wrong gear {eg} engaged (target {target})")
-            if elapsed > p.engage_timeout:
-                return self._fault(
-                    t,
-                    f"timeout after {elapsed:.4g} s: gear {target} not engaged "
-                    f"(engaged_gear = {eg}, sleeve_position = {xs:.4g} m)",
-                )
-        elif stage == REINSTATE:
-            if eg != self._target:
-                return self._fault(t, f"gear {self._target} lost (engaged_gear = {eg})")
-            if elapsed / p.t_reinstate >= 1.0:
-                self.last_shift_duration = t - self._shift_t0
-                return self._enter(
-                    t,
-                    DRIVING,
-                    f"shift {self._gear_from}->{self._target} complete in "
-                    f"{self.last_shift_duration:.4g} s",
-                )
-            if elapsed > p.t_reinstate + p.reinstate_timeout_margin:  # pragma: no cover
-                return self._fault(t, f"watchdog: stage lasted {elapsed:.4g} s")
-        return stage
+def _normalize(t: Any, h: Any, inputs: Any) -> tuple[float, float, list[float]]:
+    """(t, h, inputs) as floats, or ControllerInputError for what only Python can see: a
+    wrong shape, a value that is not a number, a bool for an Integer port."""
+    try:
+        values = tuple(inputs)
+    except TypeError:
+        values = None
+    if values is None or len(values) != _N_IN:
+        raise ControllerInputError(
+            f"inputs must be a ControllerInputs (or a sequence of {_N_IN} values: "
+            f"{', '.join(_INPUT_NAMES)}), got {inputs!r}"
+        )
+    t = _real("t", t, "s")
+    h = _real("h", h, "s")
+    out = []
+    for name, value in zip(_INPUT_NAMES, values, strict=True):
+        if name in _INTEGER_INPUTS:
+            out.append(_integer(name, value))
+        else:
+            out.append(_real(name, value, _UNITS[name]))
+    return t, h, out
 
 
 def _real(name: str, value: Any, unit: str) -> float:
-    # Any real number (int, float, numpy scalar) is accepted, as on the fast path.
+    # Any real number (int, float, numpy scalar) is accepted; finiteness is the core's check.
     if not isinstance(value, numbers.Real):
         raise ControllerInputError(
             f"input {name!r} must be a real number in {unit}, got {value!r} of type "
             f"{type(value).__name__}"
         )
-    value = float(value)
-    if not math.isfinite(value):
-        raise ControllerInputError(f"input {name!r} = {value!r} {unit} is not finite")
-    return value
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond the doubles
+        return math.copysign(math.inf, value)
 
 
-def _integer(name: str, value: Any) -> int:
-    if isinstance(value, bool):
+def _integer(name: str, value: Any) -> float:
+    # Integral values of any numeric type are accepted; integrality is the core's check.
+    if isinstance(value, bool) or not isinstance(value, numbers.Number):
         raise ControllerInputError(f"input {name!r} must be an integer, got {value!r}")
     try:
-        as_int = int(value)
-        exact = as_int == value
+        return float(value)
     except (TypeError, ValueError, OverflowError):
-        exact = False
-    if not exact:
-        raise ControllerInputError(f"input {name!r} must be an integer, got {value!r}")
-    return as_int
+        raise ControllerInputError(f"input {name!r} must be an integer, got {value!r}") from None
 
 
 def initial_outputs(params: ControllerParameters, inputs: Sequence[Any]) -> ControllerOutputs:
@@ -532,12 +367,16 @@ def initial_outputs(params: ControllerParameters, inputs: Sequence[Any]) -> Cont
 
     A co-simulation master needs the controller's outputs at t0, before any step: V =
     Ke·ω1 + R·I keeps dI/dt = 0 (the plant's consistent initial state), the gear stays
-    selected, the actuator is off. Pure: the controller's state is not touched.
+    selected, the actuator is off. Pure: no controller's state is touched. Raises
+    :class:`ControllerInputError` for inputs a step would refuse.
     """
-    w1, i_m, _ww, _w3, eg, _xs, _Td, _req = inputs
-    v = params.Ke * w1 + params.R * i_m
-    v = max(-params.V_dc, min(params.V_dc, v))
-    return ControllerOutputs(v, int(eg), 0.0, DRIVING, params.KT * i_m, w1)
+    model = _model(params)
+    _, _, values = _normalize(0.0, 1.0, inputs)
+    model.inputs[:] = values
+    if model.initial_outputs() != _native.OK:
+        raise ControllerInputError(model.message)
+    V, gsel, F, stage, tq, wref = model.outputs.tolist()
+    return ControllerOutputs(V, int(gsel), F, int(stage), tq, wref)
 
 
 def _encode(value: Any) -> Any:
