@@ -253,11 +253,13 @@ void camt_stored_energy(const CamtPlantParams *p, const double *x, double *kinet
 
 /* ------------------------------------------------------------------ column-major BLAS */
 
-/* C = X·Y + beta·C, n × n column-major (reference dgemm "N","N", alpha = 1) */
-static void cm_gemm(int n, const double *X, const double *Y, double beta, double *C)
+/* C = X·Y + beta·C, n × n column-major (reference dgemm "N","N", alpha = 1); each C(i,j)
+ * accumulates l = 0..n-1 in order; the i loop is unrolled for independent chains */
+static void cm_gemm(int n, const double *restrict X, const double *restrict Y, double beta,
+                    double *restrict C)
 {
     for (int j = 0; j < n; j++) {
-        double *c = C + j * n;
+        double *restrict c = C + j * n;
         if (beta == 0.0) {
             for (int i = 0; i < n; i++) c[i] = 0.0;
         } else if (beta != 1.0) {
@@ -265,8 +267,15 @@ static void cm_gemm(int n, const double *X, const double *Y, double beta, double
         }
         for (int l = 0; l < n; l++) {
             double t = Y[l + j * n];
-            const double *x = X + l * n;
-            for (int i = 0; i < n; i++) c[i] += t * x[i];
+            const double *restrict x = X + l * n;
+            int i = 0;
+            for (; i + 4 <= n; i += 4) {
+                c[i] += t * x[i];
+                c[i + 1] += t * x[i + 1];
+                c[i + 2] += t * x[i + 2];
+                c[i + 3] += t * x[i + 3];
+            }
+            for (; i < n; i++) c[i] += t * x[i];
         }
     }
 }
@@ -454,28 +463,34 @@ static int cm_getrf(int n, double *A, int *ipiv)
     return info;
 }
 
-/* dgetrs "T": solve Aᵀ X = B with A = P L U from cm_getrf; B column-major n × n */
-static void cm_getrs_t(int n, const double *A, const int *ipiv, double *B)
+/* dgetrs "T": solve Aᵀ X = B with A = P L U from cm_getrf; B column-major n × n. Each
+ * element is reference dtrsm's dot product in order; the columns are swept together. */
+static void cm_getrs_t(int n, const double *restrict A, const int *ipiv, double *restrict B)
 {
-    for (int j = 0; j < n; j++) {
-        double *b = B + j * n;
-        for (int i = 0; i < n; i++) { /* Uᵀ y = b */
-            double t = b[i];
-            for (int k = 0; k < i; k++) t -= A[k + i * n] * b[k];
-            b[i] = t / A[i + i * n];
+    double t[NMAX];
+    for (int i = 0; i < n; i++) { /* Uᵀ Y = B */
+        for (int j = 0; j < n; j++) t[j] = B[i + j * n];
+        for (int k = 0; k < i; k++) {
+            double a = A[k + i * n];
+            for (int j = 0; j < n; j++) t[j] -= a * B[k + j * n];
         }
-        for (int i = n - 1; i >= 0; i--) { /* Lᵀ z = y, unit diagonal */
-            double t = b[i];
-            for (int k = i + 1; k < n; k++) t -= A[k + i * n] * b[k];
-            b[i] = t;
+        double d = A[i + i * n];
+        for (int j = 0; j < n; j++) B[i + j * n] = t[j] / d;
+    }
+    for (int i = n - 1; i >= 0; i--) { /* Lᵀ Z = Y, unit diagonal */
+        for (int j = 0; j < n; j++) t[j] = B[i + j * n];
+        for (int k = i + 1; k < n; k++) {
+            double a = A[k + i * n];
+            for (int j = 0; j < n; j++) t[j] -= a * B[k + j * n];
         }
+        for (int j = 0; j < n; j++) B[i + j * n] = t[j];
     }
     for (int i = n - 1; i >= 0; i--) /* dlaswp with incx = -1 */
         if (ipiv[i] != i)
             for (int j = 0; j < n; j++) {
-                double t = B[i + j * n];
+                double s = B[i + j * n];
                 B[i + j * n] = B[ipiv[i] + j * n];
-                B[ipiv[i] + j * n] = t;
+                B[ipiv[i] + j * n] = s;
             }
 }
 
@@ -600,15 +615,22 @@ static int pade_UV_calc(double *Am, int n, int m)
 }
 
 /* row-major C = X·Y (numpy's X @ Y) */
-static void matmul(int n, const double *X, const double *Y, double *C)
+static void matmul(int n, const double *restrict X, const double *restrict Y, double *restrict C)
 {
     for (int i = 0; i < n; i++) {
-        double *c = C + i * n;
+        double *restrict c = C + i * n;
         for (int j = 0; j < n; j++) c[j] = 0.0;
         for (int k = 0; k < n; k++) {
             double t = X[i * n + k];
-            const double *y = Y + k * n;
-            for (int j = 0; j < n; j++) c[j] += t * y[j];
+            const double *restrict y = Y + k * n;
+            int j = 0;
+            for (; j + 4 <= n; j += 4) {
+                c[j] += t * y[j];
+                c[j + 1] += t * y[j + 1];
+                c[j + 2] += t * y[j + 2];
+                c[j + 3] += t * y[j + 3];
+            }
+            for (; j < n; j++) c[j] += t * y[j];
         }
     }
 }
@@ -770,20 +792,35 @@ void camt_advance_with_flows(const CamtStepMatrices *s, const double *z, double 
     enum { n = CAMT_N_AUG };
     const int rows = flows ? (1 + CAMT_N_FLOW_ROWS) * n : n;
     double out[(1 + CAMT_N_FLOW_ROWS) * CAMT_N_AUG];
-    for (int r = 0; r < rows; r++) {
+    /* every row's dot product in order j = 0..n-1, four rows at a time */
+    int r = 0;
+    for (; r + 4 <= rows; r += 4) {
+        const double *a = s->combined + r * n;
+        double a0 = 0.0, a1 = 0.0, a2 = 0.0, a3 = 0.0;
+        for (int j = 0; j < n; j++) {
+            a0 += a[j] * z[j];
+            a1 += a[n + j] * z[j];
+            a2 += a[2 * n + j] * z[j];
+            a3 += a[3 * n + j] * z[j];
+        }
+        out[r] = a0;
+        out[r + 1] = a1;
+        out[r + 2] = a2;
+        out[r + 3] = a3;
+    }
+    for (; r < rows; r++) {
         const double *a = s->combined + r * n;
         double acc = 0.0;
         for (int j = 0; j < n; j++) acc += a[j] * z[j];
         out[r] = acc;
     }
     for (int i = 0; i < n; i++) z_out[i] = out[i];
-    if (flows)
-        for (int k = 0; k < CAMT_N_FLOW_ROWS; k++) {
-            const double *w = out + n + k * n;
-            double acc = 0.0;
-            for (int j = 0; j < n; j++) acc += w[j] * z[j];
-            flows[k] = acc;
-        }
+    if (flows) {
+        double f[CAMT_N_FLOW_ROWS] = {0};
+        for (int j = 0; j < n; j++)
+            for (int k = 0; k < CAMT_N_FLOW_ROWS; k++) f[k] += out[n + k * n + j] * z[j];
+        for (int k = 0; k < CAMT_N_FLOW_ROWS; k++) flows[k] = f[k];
+    }
 }
 
 /* ------------------------------------------------------------------ messages */
