@@ -120,6 +120,8 @@ def _load():
     lib.camt_plant_init.argtypes = (vp, vp, ctypes.POINTER(Initial), _double)
     lib.camt_plant_step.restype = _int
     lib.camt_plant_step.argtypes = (vp, _double, _double, dp)
+    lib.camt_plant_step_call.restype = _int
+    lib.camt_plant_step_call.argtypes = None  # called with the model array: no conversion
     lib.camt_plant_save.restype = None
     lib.camt_plant_save.argtypes = (vp, ctypes.POINTER(State))
     lib.camt_plant_restore.restype = _int
@@ -133,9 +135,10 @@ def _load():
 
 
 LIB = _load()
-_offsets = (ctypes.c_size_t * 5)()
-LIB.camt_plant_offsets(_offsets, 5)
-OFFSET_STATE, OFFSET_OUTPUTS, OFFSET_N_EVENTS, OFFSET_EVENTS, OFFSET_MESSAGE = _offsets
+_offsets = (ctypes.c_size_t * 6)()
+LIB.camt_plant_offsets(_offsets, 6)
+OFFSET_STATE, OFFSET_OUTPUTS, OFFSET_N_EVENTS, OFFSET_EVENTS, OFFSET_MESSAGE, OFFSET_CALL = _offsets
+MAX_EVENTS = 96  # plant.h CAMT_PLANT_MAX_EVENTS
 MODEL_SIZE = LIB.camt_plant_sizeof()
 
 
@@ -190,8 +193,11 @@ class Core:
     """One C plant model and zero-copy views of it.
 
     Attributes:
-        model: the struct's memory (ctypes array of doubles, 8-byte aligned).
-        inputs: the ctypes array the step reads (port order).
+        model: the struct's memory (ctypes array of doubles, 8-byte aligned); pass it to
+            ``LIB.camt_plant_step_call``.
+        call: memoryview (format "d") of the struct's call block: t, h, the inputs in port
+            order (what ``camt_plant_step_call`` steps with).
+        inputs: a ctypes array for ``camt_plant_step`` (port order).
         outputs: numpy view of the struct's outputs (port order), valid after init.
     """
 
@@ -200,10 +206,16 @@ class Core:
         self.model = (_double * ((MODEL_SIZE + 7) // 8))()
         self.address = ctypes.addressof(self.model)
         self.inputs = (_double * N_INPUTS)()
+        self.call = (
+            memoryview((_double * (2 + N_INPUTS)).from_buffer(self.model, OFFSET_CALL))
+            .cast("B")
+            .cast("d")
+        )
         self.outputs = np.frombuffer(self.model, np.float64, N_OUTPUTS, OFFSET_OUTPUTS)
+        self.outputs.flags.writeable = False
         self.outputs_c = (_double * N_OUTPUTS).from_buffer(self.model, OFFSET_OUTPUTS)
         self.n_events = _int.from_buffer(self.model, OFFSET_N_EVENTS)
-        self.events = (Event * 96).from_buffer(self.model, OFFSET_EVENTS)
+        self.events = (Event * MAX_EVENTS).from_buffer(self.model, OFFSET_EVENTS)
         self.message = (ctypes.c_char * MESSAGE_SIZE).from_buffer(self.model, OFFSET_MESSAGE)
         self.state = State.from_buffer(self.model, OFFSET_STATE)
         self.x = np.frombuffer(self.model, np.float64, N_STATES, OFFSET_STATE + 8)

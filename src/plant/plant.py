@@ -20,7 +20,6 @@ numpy view of the outputs in port order out (no PlantOutputs built).
 
 from __future__ import annotations
 
-import ctypes
 import numbers
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -96,7 +95,7 @@ class PlantEvent:
 
 _new_tuple = tuple.__new__
 _GEAR = _native.OUTPUT_NAMES.index("engaged_gear")
-_STEP = _native.LIB.camt_plant_step
+_STEP = _native.LIB.camt_plant_step_call
 
 
 class Plant:
@@ -133,9 +132,9 @@ class Plant:
         )
         if status != _native.OK:
             raise PlantInputError(core.error())
-        self._address = core.address
-        self._u = core.inputs
-        self._out_c = core.outputs_c
+        self._model = core.model
+        self._call = core.call
+        self._out = core.outputs
         self._n_events = core.n_events
         self._state = core.state
         self.events: list[PlantEvent] = []
@@ -264,17 +263,19 @@ class Plant:
             and h.__class__ is float
         ):
             t, h, V, gear, force, grade = _coerce(t, h, V, gear, force, grade, self.p.n_gears)
-        u = self._u
-        u[0] = V
-        u[1] = gear
-        u[2] = force
-        u[3] = grade
-        status = _STEP(self._address, t, h, u)
+        call = self._call
+        call[0] = t
+        call[1] = h
+        call[2] = V
+        call[3] = gear
+        call[4] = force
+        call[5] = grade
+        status = _STEP(self._model)
         if status:
             self._fail(status)
         if self._n_events.value:
             self._collect_events()
-        vals = self._out_c[:]
+        vals = self._out.tolist()
         vals[_GEAR] = int(vals[_GEAR])
         vals.insert(0, t + h)
         out = self._outputs = _new_tuple(PlantOutputs, vals)
@@ -287,13 +288,15 @@ class Plant:
         (:attr:`output_array`; engaged_gear as an exact float). The core checks every value;
         a non-number raises PlantInputError through :meth:`step`'s checks.
         """
-        u = self._u
+        call = self._call
         try:
-            u[0], u[1], u[2], u[3] = inputs
-            status = _STEP(self._address, t, h, u)
-        except (TypeError, ValueError, ctypes.ArgumentError):
+            call[0] = t
+            call[1] = h
+            call[2], call[3], call[4], call[5] = inputs
+        except (TypeError, ValueError):
             self.step(t, h, PlantInputs(*inputs))  # raises with the message
-            raise  # pragma: no cover - step accepts what ctypes refused
+            raise  # pragma: no cover - step accepts what the memoryview refused
+        status = _STEP(self._model)
         if status:
             self._fail(status)
         if self._n_events.value:
@@ -312,7 +315,7 @@ class Plant:
         self.events.extend(PlantEvent(*e) for e in self._core.last_events())
 
     def _make_outputs(self, time: float) -> PlantOutputs:
-        vals = self._out_c[:]
+        vals = self._out.tolist()
         vals[_GEAR] = int(vals[_GEAR])
         vals.insert(0, time)
         return _new_tuple(PlantOutputs, vals)

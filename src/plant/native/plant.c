@@ -39,7 +39,7 @@ int camt_plant_offsets(size_t *out, int n)
 {
     const size_t offsets[] = {offsetof(CamtPlant, s), offsetof(CamtPlant, outputs),
                               offsetof(CamtPlant, n_events), offsetof(CamtPlant, events),
-                              offsetof(CamtPlant, message)};
+                              offsetof(CamtPlant, message), offsetof(CamtPlant, call)};
     int k, count = (int)(sizeof offsets / sizeof offsets[0]);
     if (n < count) count = n;
     for (k = 0; k < count; ++k) out[k] = offsets[k];
@@ -391,13 +391,60 @@ static const CamtModeModel *model_of(CamtPlant *m, int mode)
 }
 
 /* the cached matrices of the communication step h (Discretizer.step) */
-static const CamtStepMatrices *step_of(CamtPlant *m, int mode, double h)
+static const CamtPlantStepCache *step_of(CamtPlant *m, int mode, double h)
 {
+    enum { n = CAMT_N_AUG, nn = CAMT_N_AUG * CAMT_N_AUG };
     if (m->step_h[mode] != h) {
-        camt_step_matrices(model_of(m, mode), h, &m->steps[mode]);
+        CamtPlantStepCache *c = &m->steps[mode];
+        const double *combined = m->scratch.combined;
+        int i, j, k, e;
+        camt_step_matrices(model_of(m, mode), h, &m->scratch);
+        memset(c, 0, sizeof *c);
+        for (i = 0; i < n; ++i)
+            for (j = 0; j < n; ++j) c->phi_t[j * (n + 1) + i] = combined[i * n + j];
+        for (e = 0, i = 0; i < n; ++i)
+            for (j = i; j < n; ++j, ++e)
+                for (k = 0; k < CAMT_N_FLOW_ROWS; ++k) {
+                    const double *W = combined + (1 + k) * nn;
+                    c->w[e * CAMT_FLOW_STRIDE + k] = i == j ? W[i * n + i] : 2.0 * W[i * n + j];
+                }
         m->step_h[mode] = h;
     }
     return &m->steps[mode];
+}
+
+/* z(h) = Φz and the flows zᵀW_k z with the cached matrices */
+static void advance_cached(const CamtPlantStepCache *c, const double *z, double *z_out,
+                           double *flows)
+{
+    enum { n = CAMT_N_AUG };
+    double out[n + 1], acc[CAMT_FLOW_STRIDE];
+    const double *w = c->w;
+    int i, j, k;
+    for (i = 0; i <= n; ++i) out[i] = 0.0;
+    for (j = 0; j < n; ++j) {
+        const double *col = c->phi_t + j * (n + 1);
+        double zj = z[j];
+        for (i = 0; i <= n; ++i) out[i] += col[i] * zj;
+    }
+    for (i = 0; i < n; ++i) z_out[i] = out[i];
+    {
+        /* twelve named accumulators stay in registers (an array would live in memory) */
+        double a0 = 0.0, a1 = 0.0, a2 = 0.0, a3 = 0.0, a4 = 0.0, a5 = 0.0, a6 = 0.0, a7 = 0.0,
+               a8 = 0.0, a9 = 0.0, a10 = 0.0, a11 = 0.0;
+        for (i = 0; i < n; ++i) {
+            double zi = z[i];
+            for (j = i; j < n; ++j, w += CAMT_FLOW_STRIDE) {
+                double pij = zi * z[j];
+                a0 += w[0] * pij; a1 += w[1] * pij; a2 += w[2] * pij; a3 += w[3] * pij;
+                a4 += w[4] * pij; a5 += w[5] * pij; a6 += w[6] * pij; a7 += w[7] * pij;
+                a8 += w[8] * pij; a9 += w[9] * pij; a10 += w[10] * pij; a11 += w[11] * pij;
+            }
+        }
+        acc[0] = a0; acc[1] = a1; acc[2] = a2; acc[3] = a3; acc[4] = a4; acc[5] = a5;
+        acc[6] = a6; acc[7] = a7; acc[8] = a8; acc[9] = a9; acc[10] = a10; acc[11] = a11;
+    }
+    for (k = 0; k < CAMT_N_FLOW_ROWS; ++k) flows[k] = acc[k];
 }
 
 static void drop_caches(CamtPlant *m)
@@ -899,7 +946,7 @@ static CamtStatus integrate(CamtPlant *m, double *z, CamtSleeve *sleeve_io, int 
     int last_event = NO_EVENT, have_flows = 0, iteration, finished = 0;
     for (iteration = 0; iteration < CAMT_PLANT_MAX_SUBSTEPS; ++iteration) {
         const CamtModeModel *model;
-        const CamtStepMatrices *full = NULL;
+        const CamtPlantStepCache *full = NULL;
         double remaining, tau = 0.0;
         int have_f = 0, kind = 0, event;
         CamtSleeve key = sleeve;
@@ -920,7 +967,7 @@ static CamtStatus integrate(CamtPlant *m, double *z, CamtSleeve *sleeve_io, int 
         model = model_of(m, r->mode);
         if (elapsed == 0.0) {
             full = step_of(m, r->mode, h);
-            camt_advance_with_flows(full, z, z_end, f);
+            advance_cached(full, z, z_end, f);
             have_f = 1;
         } else {
             camt_mode_transition(model, remaining, phi);
@@ -947,15 +994,13 @@ static CamtStatus integrate(CamtPlant *m, double *z, CamtSleeve *sleeve_io, int 
             break;
         }
         {
-            const CamtStepMatrices *sm;
             double loss;
             if (full != NULL && tau >= h) {
-                sm = full;
+                advance_cached(full, z, z_tmp, f);
             } else {
                 camt_step_matrices(model, tau, &m->scratch);
-                sm = &m->scratch;
+                camt_advance_with_flows(&m->scratch, z, z_tmp, f);
             }
-            camt_advance_with_flows(sm, z, z_tmp, f);
             add_flows(flows, f, &have_flows);
             memcpy(z, z_tmp, sizeof z_tmp);
             sleeve = sleeve_advance(m, sleeve, r->regime, tau);
@@ -1112,7 +1157,7 @@ CamtStatus camt_plant_step(CamtPlant *m, double t, double h, const double inputs
     log.overflow = 0;
     if (m->quiet_valid && sleeve_equal(&sleeve, &m->quiet_sleeve) && gear == m->quiet_gear &&
         force == m->quiet_force && h == m->quiet_h) {
-        camt_advance_with_flows(step_of(m, m->quiet_mode, h), z, z_out, flows);
+        advance_cached(step_of(m, m->quiet_mode, h), z, z_out, flows);
         memcpy(z, z_out, sizeof z);
     } else {
         status = integrate(m, z, &sleeve, gear, force, t, h, flows, &lock_loss, &log);
@@ -1152,4 +1197,11 @@ CamtStatus camt_plant_step(CamtPlant *m, double t, double h, const double inputs
     }
     make_outputs(m);
     return CAMT_OK;
+}
+
+CamtStatus camt_plant_step_call(CamtPlant *m)
+{
+    double inputs[CAMT_PLANT_N_INPUTS];
+    memcpy(inputs, m->call + 2, sizeof inputs);
+    return camt_plant_step(m, m->call[0], m->call[1], inputs);
 }

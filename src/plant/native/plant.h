@@ -27,6 +27,8 @@
 #define CAMT_PLANT_MAX_EVENTS (3 * CAMT_PLANT_MAX_SUBSTEPS)
 /* A step's t may differ from the plant's time by this relative amount (t_k = t0 + k·h). */
 #define CAMT_PLANT_TIME_TOLERANCE 1e-9
+/* Rows of CamtStepMatrices.combined: Φ and the W_k. */
+#define CAMT_STEP_ROWS ((1 + CAMT_N_FLOW_ROWS) * CAMT_N_AUG)
 /* Modes: open (cone toward gear g, g = 0 neutral) or closed in gear g. */
 #define CAMT_PLANT_N_MODES (2 * (CAMT_MAX_GEARS + 1))
 
@@ -85,6 +87,18 @@ typedef struct {
     double target, omega;
 } CamtSleeveServo;
 
+/* The step matrices of a mode for the communication step h, laid out for speed: Φ
+ * transposed (Φz accumulated column by column, vectorized across rows) and the flows as
+ * zᵀW_k z = Σ_{i<=j} w_k,ij z_i z_j over the upper triangle of the symmetric W_k (w = W_ii on
+ * the diagonal, 2 W_ij off it), the flows interleaved so that one pass over the pairs
+ * accumulates all of them. Half the memory traffic of Φ stacked over the full W_k. */
+#define CAMT_N_PAIRS (CAMT_N_AUG * (CAMT_N_AUG + 1) / 2)
+#define CAMT_FLOW_STRIDE 12 /* CAMT_N_FLOW_ROWS rounded up to an even count */
+typedef struct {
+    double phi_t[CAMT_N_AUG * (CAMT_N_AUG + 1)]; /* phi_t[j * (n + 1) + i] = Φ_ij */
+    double w[CAMT_N_PAIRS * CAMT_FLOW_STRIDE];
+} CamtPlantStepCache;
+
 /* What _resolve decided at a (sub)step start. */
 typedef struct {
     CamtSleeve sleeve;
@@ -101,6 +115,8 @@ typedef struct {
     int n_events;                         /* events located inside the last step */
     CamtPlantEvent events[CAMT_PLANT_MAX_EVENTS];
     char message[CAMT_MESSAGE_SIZE];
+    /* the arguments of camt_plant_step_call: t, h, then the inputs in port order */
+    double call[2 + CAMT_PLANT_N_INPUTS];
 
     /* ---- caches and derived constants (not state) ---- */
     int n_gears;
@@ -112,7 +128,7 @@ typedef struct {
     int model_ready[CAMT_PLANT_N_MODES];
     CamtModeModel models[CAMT_PLANT_N_MODES];
     double step_h[CAMT_PLANT_N_MODES]; /* 0: no matrices for the communication step */
-    CamtStepMatrices steps[CAMT_PLANT_N_MODES];
+    CamtPlantStepCache steps[CAMT_PLANT_N_MODES];
     /* the last quiet step's resolution, reusable while (sleeve, gear, force) repeat */
     int resolved_valid;
     CamtSleeve resolved_sleeve;
@@ -132,7 +148,7 @@ typedef struct {
 size_t camt_plant_sizeof(void);
 size_t camt_plant_state_sizeof(void);
 /* Byte offsets of the members a binding reads in place, in this order: s, outputs,
- * n_events, events, message; returns how many were written (at most n). */
+ * n_events, events, message, call; returns how many were written (at most n). */
 int camt_plant_offsets(size_t *out, int n);
 
 /* Ranges of PlantParameters' metadata and _check_relations, with Python's messages. */
@@ -149,6 +165,10 @@ CamtStatus camt_plant_init(CamtPlant *m, const CamtPlantParams *p,
 /* Integrate from t to t + h with the inputs held (doubles in port order). */
 CamtStatus camt_plant_step(CamtPlant *m, double t, double h,
                            const double inputs[CAMT_PLANT_N_INPUTS]);
+/* camt_plant_step(m, call[0], call[1], call + 2) of the struct's `call` block: a binding
+ * writes the six numbers in place and makes a one-argument foreign call (ctypes converts
+ * each argument at a cost; one pointer is the cheapest call). */
+CamtStatus camt_plant_step_call(CamtPlant *m);
 void camt_plant_save(const CamtPlant *m, CamtPlantState *out);
 /* Validates the state; outputs recomputed, caches dropped. */
 CamtStatus camt_plant_restore(CamtPlant *m, const CamtPlantState *s);
