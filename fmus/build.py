@@ -161,7 +161,7 @@ class NativeFmuSpec:
                                         self.variable_step)  # fmt: skip
 
 
-NATIVE_SPECS = (
+SPECS = (
     NativeFmuSpec(
         "CamtPlant",
         "plant",
@@ -212,7 +212,7 @@ def source_files() -> list[Path]:
     """Every file the project's FMUs are built from (what makes a built FMU stale): the
     builder, the port declarations and parameter dataclasses, the cores, the FMI layer."""
     files = [*ROOT.glob("fmus/*.py"), *NATIVE.glob("*.[ch]"), *NATIVE.glob("include/*.h")]
-    for spec in NATIVE_SPECS:
+    for spec in SPECS:
         files += [*spec.core_dir.glob("*.[ch]"), ROOT / "src" / spec.component / "ports.py",
                   ROOT / "src" / spec.component / "parameters.py"]  # fmt: skip
     shared = ROOT / "src" / "native"
@@ -287,20 +287,6 @@ def build_native(spec: NativeFmuSpec, out: Path) -> Path:
                 z.writestr(info, data)
         tmp_fmu.replace(fmu)
     return fmu
-
-
-#: the pythonfmu FMUs of the components (until the native cores land)
-PYTHON_SPECS = (
-    FmuSpec(
-        "CamtPlant",
-        "camt_plant",
-        "plant",
-        "ports",
-        exclude=("continuous_reference.py", "scripted_shift.py"),
-    ),
-    FmuSpec("ShiftController", "shift_controller", "controller", "ports", variable_step=False),
-)
-SPECS = PYTHON_SPECS if os.environ.get("CAMT_NATIVE_FMUS") != "1" else NATIVE_SPECS
 
 
 def validate(fmu: Path) -> list[str]:

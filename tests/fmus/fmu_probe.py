@@ -16,10 +16,12 @@ import json
 import os
 import shutil
 import sys
+from ctypes import byref
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.logging import addLoggerProxy
 
 LOGS: list[dict] = []
 
@@ -47,16 +49,24 @@ def _open(md, unzipdir, name):
     )
     callbacks = fmi2CallbackFunctions()
     callbacks.logger = _LOGGER
+    # the FMUs pass their log text as the argument of a "%s" format (printf-safe): fmpy's
+    # native proxy formats it before the Python logger sees it
+    addLoggerProxy(byref(callbacks))
     fmu.instantiate(callbacks=callbacks, loggingOn=True)
     return fmu
 
 
-def _do_step(fmu, t, h):
+def _status(call, *args, **kwargs):
+    """The FMI status of a call (fmpy raises for Error and worse)."""
     try:
-        status = fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        status = call(*args, **kwargs)
         return 0 if status is None else status
     except FMICallException as exc:
         return exc.status
+
+
+def _do_step(fmu, t, h):
+    return _status(fmu.doStep, currentCommunicationPoint=t, communicationStepSize=h)
 
 
 def _setters(md):
@@ -92,13 +102,14 @@ def run(spec):
     inputs = spec["inputs"]
     instances = [_open(md, unzipdir, f"inst{k}") for k in range(spec.get("instances", 1))]
     traces = []
+    init_statuses = []
     for idx, fmu in enumerate(instances):
         fmu.setupExperiment(startTime=0.0, stopTime=spec.get("stop_time", h * steps + 1.0))
         fmu.enterInitializationMode()
         set_values(fmu, spec.get("parameters", {}))
         if idx == 1 and spec.get("second_parameters"):
             set_values(fmu, spec["second_parameters"])
-        fmu.exitInitializationMode()
+        init_statuses.append(_status(fmu.exitInitializationMode))
         traces.append([])
     statuses = []
     saved = None
@@ -116,7 +127,8 @@ def run(spec):
             traces[idx].append(get_values(fmu, spec["outputs"]))
         if spec.get("save_restore_at") == k:
             saved = instances[0].getFMUstate()
-    result = {"traces": traces, "statuses": sorted(set(statuses)), "calls": calls}
+    result = {"traces": traces, "statuses": sorted(set(statuses)), "calls": calls,
+              "init_statuses": init_statuses}  # fmt: skip
     if saved is not None:
         k0 = spec["save_restore_at"]
         fmu = instances[0]
@@ -130,6 +142,21 @@ def run(spec):
         result["replay"] = replay
         blob = fmu.serializeFMUstate(saved)
         result["serialized_bytes"] = len(blob)
+        # the blob into a fresh instance of the same FMU, which replays the same steps
+        other = _open(md, unzipdir, "deserialized")
+        state = other.deSerializeFMUstate(blob)
+        other.setFMUstate(state)
+        again = []
+        for k in range(k0 + 1, steps):
+            u = inputs[k] if isinstance(inputs, list) else inputs
+            set_values(other, u)
+            other.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+            again.append(get_values(other, spec["outputs"]))
+        result["replay_deserialized"] = again
+        result["reserialized_equal"] = bytes(other.serializeFMUstate(state)) == bytes(blob)
+        other.freeFMUstate(state)
+        other.terminate()
+        other.freeInstance()
     if spec.get("reset"):
         fmu = instances[0]
         fmu.reset()
@@ -145,7 +172,7 @@ def run(spec):
             again.append(get_values(fmu, spec["outputs"]))
         result["after_reset"] = again
     for fmu in instances:
-        fmu.terminate()
+        _status(fmu.terminate)  # refused (fmi2Error) after an error: the instance is freed
         fmu.freeInstance()
     shutil.rmtree(unzipdir, ignore_errors=True)
     result["logs"] = LOGS

@@ -115,7 +115,8 @@ def test_bad_calls_are_discarded_with_a_clear_log(controller_fmu, tmp_path, call
         tmp_path,
     )  # fmt: skip
     assert [c["status"] for c in result["calls"]] == [2, 0]
-    assert any(message in m["message"] for m in result["logs"] if m["status"] == 3)
+    # logged with the status the call returned (fmi2Discard)
+    assert any(message in m["message"] for m in result["logs"] if m["status"] == 2)
 
 
 def test_sample_period_warning_reaches_the_fmu_log(controller_fmu, tmp_path):

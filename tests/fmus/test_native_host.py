@@ -1,5 +1,7 @@
-"""The FMUs in a non-Python FMI host: the standalone `ecos` CLI (from the ecospy package),
-with the environment `camt fmu-env` prints (libpython preloaded, PYTHONHOME, PYTHONPATH)."""
+"""The FMUs in a non-Python FMI host: the standalone `ecos` CLI (from the ecospy package).
+
+The FMUs are native (C core, libc + libm): the CLI runs them with none of the environment
+`camt fmu-env` prints for pythonfmu FMUs (no libpython preloaded, no PYTHONHOME/PYTHONPATH)."""
 
 from __future__ import annotations
 
@@ -9,7 +11,6 @@ import os
 import shutil
 import stat
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -30,15 +31,12 @@ def ecos(tmp_path_factory) -> Path:
     return exe
 
 
-def _fmu_env() -> dict[str, str]:
-    out = subprocess.run(
-        [sys.executable, "-m", "orchestration.cli", "fmu-env", "--format", "env"],
-        capture_output=True, text=True, check=True,
-    )  # fmt: skip
-    env = dict(os.environ)
-    for line in out.stdout.splitlines():
-        name, _, value = line.partition("=")
-        env[name] = value
+def _plain_env() -> dict[str, str]:
+    """The environment without anything a Python FMU would need (`camt fmu-env`'s variables
+    and the venv's)."""
+    hidden = ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH", "VIRTUAL_ENV", "LD_LIBRARY_PATH")
+    env = {k: v for k, v in os.environ.items() if k not in hidden}
+    env["PATH"] = "/usr/bin:/bin"
     return env
 
 
@@ -64,7 +62,7 @@ def _column(rows, name):
 
 
 def test_plant_fmu_runs_in_the_ecos_cli(ecos, plant_fmu, tmp_path):
-    rows = _simulate(ecos, plant_fmu, tmp_path, 0.05, _fmu_env())
+    rows = _simulate(ecos, plant_fmu, tmp_path, 0.05, _plain_env())
     speed = _column(rows, "vehicle_speed")
     assert all(math.isfinite(v) for v in speed)
     # the same run in Python: default parameters and start values (gear 1 at 10 m/s, 0 V),
@@ -80,18 +78,16 @@ def test_plant_fmu_runs_in_the_ecos_cli(ecos, plant_fmu, tmp_path):
 
 
 def test_controller_fmu_runs_in_the_ecos_cli(ecos, fmu_dir, tmp_path):
-    rows = _simulate(ecos, fmu_dir / "ShiftController.fmu", tmp_path, 0.01, _fmu_env())
+    rows = _simulate(ecos, fmu_dir / "ShiftController.fmu", tmp_path, 0.01, _plain_env())
     voltage = _column(rows, "motor_voltage")
     assert all(math.isfinite(v) and abs(v) <= 360.0 for v in voltage)
 
 
-def test_without_the_environment_the_native_host_fails(ecos, plant_fmu, tmp_path):
-    """Negative control: what users hit (pythonfmu issues #192, #202) without fmu-env."""
-    hidden = ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH")
-    env = {k: v for k, v in os.environ.items() if k not in hidden}
-    proc = subprocess.run(
-        [str(ecos), "simulate", "--path", str(plant_fmu), "--stepSize", "1e-4",
-         "--stopTime", "0.001", "--noParallel"],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert proc.returncode != 0 or not list(tmp_path.glob("*.csv"))
+def test_the_fmus_need_no_execution_tool(plant_fmu, fmu_dir):
+    """What pythonfmu FMUs could not be (needsExecutionTool="true", libpython required)."""
+    import zipfile
+
+    for fmu in (plant_fmu, fmu_dir / "ShiftController.fmu"):
+        with zipfile.ZipFile(fmu) as z:
+            md = z.read("modelDescription.xml").decode()
+        assert 'needsExecutionTool="false"' in md

@@ -7,6 +7,7 @@ import math
 import xml.etree.ElementTree as ET
 import zipfile
 
+import numpy as np
 import pytest
 from conftest import run_probe
 
@@ -22,10 +23,26 @@ OUT = [p.name for p in OUTPUT_PORTS]
 INIT = {"initial_gear": 1, "initial_vehicle_speed": 10.0, "initial_motor_torque": 200.0}
 
 
+def _core_initial_state(params: PlantParameters, gear=1, speed=10.0, torque=200.0):
+    """The initial state the FMU starts from: the core's consistent initial state, solved in
+    C (plant.consistent_initial_state, in numpy, agrees to round-off: <= 6e-16 in the
+    twists), as the Python component's initial state."""
+    from plant import _native
+    from plant.plant import PlantInitialState
+    from plant.synchronizer import SleeveState
+
+    status, c = _native.consistent_initial_state(params, gear, speed, torque, 0.0, None)
+    assert status == 0, c
+    python = consistent_initial_state(params, gear, speed, torque)
+    assert np.allclose(python.state, c.x[:], rtol=1e-14, atol=1e-14)
+    s = c.sleeve
+    sleeve = SleeveState(s.position, s.velocity, s.side, bool(s.cone_locked), bool(s.meshed))
+    return PlantInitialState(np.array(c.x[:]), sleeve, c.motor_voltage, c.road_grade)
+
+
 def _python_trace(params: PlantParameters, steps: int):
     """The Python component's outputs and the inputs it was given, step by step."""
-    init = consistent_initial_state(params, 1, 10.0, 200.0)
-    plant = Plant(params, init)
+    plant = Plant(params, _core_initial_state(params))
     driver = ScriptedShifts(params, first_shift=0.02)
     y = plant.outputs
     inputs, outputs = [], []
@@ -112,6 +129,9 @@ def test_fmu_state_save_restore_is_bit_for_bit(plant_fmu, tmp_path):
     )  # fmt: skip
     assert result["replay"] == result["traces"][0][k0 + 1 :]
     assert result["serialized_bytes"] > 100
+    # serialized, deserialized into another instance: the same steps, bit for bit
+    assert result["replay_deserialized"] == result["replay"]
+    assert result["reserialized_equal"]
 
 
 @pytest.mark.parametrize(
@@ -140,8 +160,11 @@ def test_bad_calls_are_discarded_with_a_clear_log_and_recoverable(
     statuses = [c["status"] for c in result["calls"]]
     assert statuses[-2] == 2  # fmi2Discard, never Fatal
     assert statuses[-1] == 0  # rejected input: the plant is unchanged and goes on
-    errors = [m for m in result["logs"] if m["status"] == 3]
-    assert any(message in m["message"] for m in errors), result["logs"]
+    # logged with the status the call returned (fmi2Discard), naming the call and the time
+    discards = [m["message"] for m in result["logs"] if m["status"] == 2]
+    assert any(message in m and m.startswith("fmi2DoStep at t = ") for m in discards), result[
+        "logs"
+    ]
 
 
 def test_bad_parameter_is_reported_and_every_step_refused(plant_fmu, tmp_path):
@@ -151,19 +174,26 @@ def test_bad_parameter_is_reported_and_every_step_refused(plant_fmu, tmp_path):
          "calls": [{"t": 0.0, "h": H}, {"t": 0.0, "h": H}]},
         tmp_path,
     )  # fmt: skip
-    assert [c["status"] for c in result["calls"]] == [2, 2]
-    text = " ".join(m["message"] for m in result["logs"])
-    assert "'K1' = -1.0" in text and "initialization failed" in text
+    # FMI 2.0: the initialization fails with fmi2Error, and the instance is in the error
+    # state, where every fmi2DoStep is refused with fmi2Error
+    assert result["init_statuses"] == [3]
+    assert [c["status"] for c in result["calls"]] == [3, 3]
+    errors = [m["message"] for m in result["logs"] if m["status"] == 3]
+    assert any("fmi2ExitInitializationMode" in m and "initialization failed" in m
+               and "'K1' = -1.0" in m for m in errors), errors  # fmt: skip
+    assert all("refused in state error" in m for m in errors[1:]), errors
 
 
-def test_percent_in_a_message_is_escaped(plant_fmu, tmp_path):
-    # the log text reaches fmpy as a format string: '%' must arrive as a literal '%'
+def test_failed_initialization_is_an_error_with_the_cores_message(plant_fmu, tmp_path):
+    # the log text reaches the logger as the argument of "%s" (printf-safe; fmpy's proxy
+    # formats it), so the message arrives verbatim
     result = run_probe(
         {"fmu": str(plant_fmu), "h": H, "steps": 0, "parameters": {**INIT, "initial_gear": 9},
          "inputs": {}, "outputs": OUT, "calls": [{"t": 0.0, "h": H}]},
         tmp_path,
     )  # fmt: skip
-    assert result["calls"][0]["status"] == 2
+    assert result["init_statuses"] == [3]
+    assert result["calls"][0]["status"] == 3
     assert any("initial gear = 9" in m["message"] for m in result["logs"])
 
 
