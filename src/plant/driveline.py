@@ -20,8 +20,8 @@ Closed transmission (gear g, i = i1(g)·i2; J2 rides on θ3, ω2 = i ω3):
     (Jeq + i² J2) ω3' = −i T1 − C_T ω3 + Ths_L + Ths_R               (eq 13)
     λ = −T1 − J2 i ω3'     torque the coupling (dog clutch or locked cone) carries
 
-The functions here are the single source of truth for the equations: the fixed-step plant
-builds its mode matrices by evaluating them, and the scipy reference integrates them.
+The plant's native core states the same equations in C (``src/plant/native/plant_math.c``,
+checked entry by entry against these); the scipy reference integrates these.
 """
 
 from __future__ import annotations
@@ -31,7 +31,6 @@ import numpy as np
 from . import motor
 from .parameters import PlantParameters
 from .state import (
-    N_INPUTS,
     N_STATES,
     PHI1,
     PHI2,
@@ -39,10 +38,6 @@ from .state import (
     PHI4,
     PHI5,
     THETA_V,
-    U_TGRADE,
-    U_TRES,
-    U_TSYN,
-    U_V,
     W1,
     W2,
     W3,
@@ -117,26 +112,6 @@ def coupling_torque(p: PlantParameters, x, ratio: float) -> float:
     T1, Ths_L, Ths_R, _, _ = element_torques(p, x)
     R3 = -p.C_T * x[W3] + Ths_L + Ths_R
     return -(p.Jeq * T1 + ratio * p.J2 * R3) / (p.Jeq + ratio**2 * p.J2)
-
-
-def linear_model(p: PlantParameters, closed: bool, ratio: float) -> tuple[np.ndarray, np.ndarray]:
-    """(A, B) with dx/dt = A x + B u, u = [V, T_SYN, T_grade, T_resist] (plant.state U_*).
-
-    The model is linear in the state and inputs of a fixed mode, so A and B are the exact
-    columns of :func:`derivatives` evaluated on unit vectors.
-    """
-    zero = np.zeros(N_STATES)
-    A = np.empty((N_STATES, N_STATES))
-    for j in range(N_STATES):
-        e = np.zeros(N_STATES)
-        e[j] = 1.0
-        A[:, j] = derivatives(p, e, 0.0, 0.0, 0.0, closed, ratio)
-    B = np.empty((N_STATES, N_INPUTS))
-    B[:, U_V] = derivatives(p, zero, 1.0, 0.0, 0.0, closed, ratio)
-    B[:, U_TSYN] = derivatives(p, zero, 0.0, 1.0, 0.0, closed, ratio)
-    B[:, U_TGRADE] = derivatives(p, zero, 0.0, 0.0, 1.0, closed, ratio)
-    B[:, U_TRES] = B[:, U_TGRADE]
-    return A, B
 
 
 def lock_momentum(p: PlantParameters, x, ratio: float) -> tuple[float, float]:

@@ -7,13 +7,13 @@ Stored energy is a function of the state:
     magnetic ½ L I²
 
 The flows are quadratic forms of the augmented vector z = [x, u, s] (state, held inputs,
-road-load slope, see :mod:`plant.discretization`); integrated exactly over each step they
-close the balance
+road-load slope; ``camt_flow_matrices`` in ``src/plant/native/plant_math.c``); integrated
+exactly over each step they close the balance
 
     Δ(stored) + grade work = electrical input − Σ dissipation − road resistance work
 
 to round-off. An error in the equations of motion (a sign, a damper used twice, Ke ≠ KT)
-breaks it, because the flows are written here from the physics, not from the matrices.
+breaks it, because the flows are written from the physics, not from the matrices.
 """
 
 from __future__ import annotations
@@ -29,10 +29,6 @@ from .state import (
     PHI3,
     PHI4,
     PHI5,
-    U_TGRADE,
-    U_TRES,
-    U_TSYN,
-    U_V,
     W1,
     W2,
     W3,
@@ -62,43 +58,6 @@ FLOWS = (
     "road_resistance_work",
 )
 DISSIPATIONS = FLOWS[1:8]
-
-
-def _unit(k: int) -> np.ndarray:
-    e = np.zeros(N_AUGMENTED)
-    e[k] = 1.0
-    return e
-
-
-def _square(weight: float, d: np.ndarray) -> np.ndarray:
-    return weight * np.outer(d, d)
-
-
-def _product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Symmetric Q with zᵀQz = (aᵀz)(bᵀz)."""
-    return 0.5 * (np.outer(a, b) + np.outer(b, a))
-
-
-def flow_matrices(p: PlantParameters, cone_ratio: float) -> np.ndarray:
-    """Q_k (len(FLOWS) × n × n) with power_k = zᵀ Q_k z [W].
-
-    `cone_ratio` is i_T of the gear the cone slips toward (its slip is ω2 − i_T ω3).
-    """
-    e = _unit
-    d = lambda a, b: e(a) - e(b)  # noqa: E731 - speed difference ω_a − ω_b
-    vehicle = 0.5 * (e(W5) + e(W7))
-    Q = np.zeros((len(FLOWS), N_AUGMENTED, N_AUGMENTED))
-    Q[0] = _product(e(Z_U + U_V), e(I))
-    Q[1] = _square(p.R, e(I))
-    Q[2] = _square(p.c_m, e(W1))
-    Q[3] = _square(p.C1, d(W2, W1))
-    Q[4] = _square(p.C2, d(W4, W3)) + _square(p.C4, d(W6, W3))
-    Q[5] = _square(p.C3, d(W5, W4)) + _square(p.C5, d(W7, W6))
-    Q[6] = _square(p.C_T, e(W3))
-    Q[7] = _product(e(Z_U + U_TSYN), e(W2) - cone_ratio * e(W3))
-    Q[8] = _product(e(Z_U + U_TGRADE), vehicle)
-    Q[9] = _product(e(Z_U + U_TRES), vehicle)
-    return Q
 
 
 def stored_energy(p: PlantParameters, x) -> tuple[float, float, float]:

@@ -19,6 +19,11 @@ Cone (eq 14 with a direction). Pressed with axial force P the cone transmits
 T_SYN = T_c·sgn(ω2 − i_T ω3), T_c = μ_D R_C P / sin α, so that the slip power is ≥ 0. It locks
 when the slip reaches zero and the torque that holds zero slip (the coupling torque λ of
 :func:`plant.driveline.coupling_torque`) is within the static capacity μ_S R_C P / sin α.
+
+The plant steps the sleeve in its native core (``src/plant/native/plant.c``: the same servos,
+regimes, selections and events, with the closed-form motion and event location); this
+module states the rules for the independent continuous reference
+(:mod:`plant.continuous_reference`), which integrates the servo as an ODE.
 """
 
 from __future__ import annotations
@@ -163,48 +168,6 @@ class SleeveModel:
         if regime in (Regime.RETURN, Regime.NEUTRAL):
             return self.ret
         return None
-
-    def next_event(
-        self, s: SleeveState, regime: Regime, tau_max: float
-    ) -> tuple[float, str] | None:
-        """(τ, kind) of the first sleeve event within τ_max, or None.
-
-        kinds: "contact" (free fly reaches the cone), "mesh" (teeth start to carry),
-        "unmesh" (teeth let go while returning), "neutral" (detent reached).
-        """
-        servo = self.servo(regime)
-        if servo is None:
-            return None
-        p = self.p
-        if regime is Regime.FREE_FLY:
-            levels = (("contact", p.free_fly_gap),)
-        elif regime is Regime.HUB:
-            levels = () if s.meshed else (("mesh", p.mesh_position),)
-        elif regime is Regime.RETURN:
-            levels = (("unmesh", p.mesh_position),) if s.meshed else ()
-            levels += (("neutral", p.neutral_tolerance),)
-        else:
-            return None
-        best = None
-        for kind, level in levels:
-            tau = servo.crossing(s.position, s.velocity, level, tau_max)
-            if tau is not None and (best is None or tau < best[0]):
-                best = (tau, kind)
-        return best
-
-    def advance(self, s: SleeveState, regime: Regime, tau: float) -> SleeveState:
-        """The sleeve after τ in `regime` (no event inside)."""
-        servo = self.servo(regime)
-        if servo is None:
-            return s if s.velocity == 0.0 else s._replace(velocity=0.0)
-        if s.velocity == 0.0 and s.position == servo.target:
-            return s  # at rest where the servo holds it
-        x, v = servo.advance(s.position, s.velocity, tau)
-        if abs(x - servo.target) < 1e-12 * self.p.sleeve_travel and abs(v) < 1e-9:
-            x, v = servo.target, 0.0  # settled: below a nanometre, stop integrating
-        if regime is Regime.FREE_FLY:
-            x = min(x, self.p.free_fly_gap)  # the event puts it there; guard round-off
-        return SleeveState(max(x, 0.0), v, s.side, s.cone_locked, s.meshed)
 
     def apply_event(self, s: SleeveState, kind: str) -> SleeveState:
         """State right after a sleeve event (the sleeve is at the event level)."""
