@@ -12,6 +12,7 @@ from the C core.
 from __future__ import annotations
 
 import ctypes
+import struct
 from ctypes import POINTER, c_char, c_char_p, c_double, c_int, c_size_t, c_void_p
 
 import numpy as np
@@ -28,11 +29,15 @@ Params = codegen.ctypes_param_struct("controller")
 N_INPUTS = len(INPUT_PORTS)
 N_OUTPUTS = len(OUTPUT_PORTS)
 MAX_EVENTS = 8  # CAMT_CONTROLLER_MAX_EVENTS
-REASON_SIZE = 256  # CAMT_CONTROLLER_REASON_SIZE
+REASON_SIZE = 400  # CAMT_CONTROLLER_REASON_SIZE
 MESSAGE_SIZE = 1024  # CAMT_MESSAGE_SIZE
 OK, BAD_INPUT, BAD_STATE = 0, 1, 2
 #: bit of camt_controller_step_io's result: the step raised the SampleRateWarning
 SAMPLE_RATE_WARNING = 8
+#: camt_controller_step_io's buffer: t, h, the inputs, the outputs
+IO_OUTPUTS = 2 + N_INPUTS
+IO_SIZE = IO_OUTPUTS + N_OUTPUTS
+_pack_time = struct.Struct("2d").pack_into
 
 
 class _Struct(ctypes.Structure):
@@ -104,6 +109,7 @@ def _declare(name, restype, *argtypes):
 
 sizeof = _declare("camt_controller_sizeof", c_size_t)
 state_sizeof = _declare("camt_controller_state_sizeof", c_size_t)
+params_sizeof = _declare("camt_controller_params_sizeof", c_size_t)
 state_offset = _declare("camt_controller_state_offset", c_size_t, c_int)
 input_name = _declare("camt_controller_input_name", c_char_p, c_int)
 output_name = _declare("camt_controller_output_name", c_char_p, c_int)
@@ -113,6 +119,9 @@ reset = _declare("camt_controller_reset", None, _P)
 initial_outputs = _declare("camt_controller_initial_outputs", c_int, _P, POINTER(c_double))
 step = _declare("camt_controller_step", c_int, _P, c_double, c_double, POINTER(c_double))
 step_io = _declare("camt_controller_step_io", c_int, _P, c_void_p)
+check_step = _declare(
+    "camt_controller_check_step", c_int, _P, c_double, c_double, POINTER(c_double), c_int
+)
 save = _declare("camt_controller_save", None, _P, POINTER(State))
 restore = _declare("camt_controller_restore", c_int, _P, POINTER(State))
 state_of = _declare("camt_controller_state", c_void_p, _P)
@@ -172,6 +181,8 @@ def _check_layout() -> None:
             f"controller binding: ctypes State is {ctypes.sizeof(State)} bytes, the core's "
             f"CamtControllerState {state_sizeof()}: update controller/_native.py"
         )
+    if ctypes.sizeof(Params) != params_sizeof():
+        raise ImportError("controller binding: the ctypes Params differ from CamtControllerParams")
     for k, (name, *_) in enumerate(State._fields_):
         if getattr(State, name).offset != state_offset(k):
             raise ImportError(f"controller binding: State.{name} is not where the core has it")
@@ -199,12 +210,12 @@ class Model:
 
     Attributes: ``ptr`` (its address, the first argument of every core call), ``state`` (a
     :class:`State` view of ``m->s``, live), ``outputs`` (a numpy view of ``m->outputs``,
-    live, port order), ``inputs`` (a numpy array of N_INPUTS doubles owned by the model, for
-    :meth:`step_inputs`).
+    live, port order), ``io`` / ``io_ptr`` (the buffer of camt_controller_step_io: t, h,
+    inputs, outputs) and ``inputs`` (a numpy view of its inputs part).
     """
 
-    __slots__ = ("_events", "_inputs_ptr", "_memory", "inputs", "outputs", "params", "ptr",
-                 "state")  # fmt: skip
+    __slots__ = ("_events", "_inputs_ptr", "_memory", "inputs", "io", "io_ptr", "outputs",
+                 "params", "ptr", "state")  # fmt: skip
 
     def __init__(self, params) -> None:
         self.params = param_struct(params)
@@ -217,8 +228,10 @@ class Model:
         out = (c_double * N_OUTPUTS).from_address(outputs_of(self.ptr))
         self.outputs = np.ctypeslib.as_array(out)
         self._events = (Event * MAX_EVENTS).from_address(events_of(self.ptr))
-        self.inputs = np.zeros(N_INPUTS)
-        self._inputs_ptr = self.inputs.ctypes.data_as(POINTER(c_double))
+        self.io = (c_double * IO_SIZE)()
+        self.io_ptr = ctypes.addressof(self.io)
+        self.inputs = np.ctypeslib.as_array(self.io)[2 : 2 + N_INPUTS]
+        self._inputs_ptr = ctypes.cast(self.io_ptr + 16, POINTER(c_double))
 
     def __repr__(self) -> str:
         return f"Model({self.state!r})"
@@ -234,12 +247,22 @@ class Model:
                 for e in self._events[: n_events_of(self.ptr)]]  # fmt: skip
 
     def step_inputs(self, t: float, h: float) -> int:
-        """camt_controller_step on the values in :attr:`inputs`; returns the CamtStatus."""
-        return step(self.ptr, t, h, self._inputs_ptr)
+        """camt_controller_step_io on t, h and the values in :attr:`inputs`; returns its code
+        (CamtStatus + SAMPLE_RATE_WARNING + 16·n_events)."""
+        _pack_time(self.io, 0, t, h)
+        return step_io(self.ptr, self.io_ptr)
 
     def initial_outputs(self) -> int:
         """camt_controller_initial_outputs on the values in :attr:`inputs`."""
         return initial_outputs(self.ptr, self._inputs_ptr)
+
+    def check_first(self, values: list[float], n_items: int) -> str:
+        """The core's message for the first failing of the first `n_items` checks of a step on
+        t, h, inputs = values[0], values[1], values[2:] ("" if they pass)."""
+        padded = [*values[:n_items], *[0.0] * (2 + N_INPUTS - n_items)]
+        inputs = (c_double * N_INPUTS)(*padded[2:])
+        status = check_step(self.ptr, padded[0], padded[1], inputs, n_items)
+        return self.message if status else ""
 
     def save(self) -> State:
         out = State()

@@ -65,7 +65,6 @@ ways to step it:
 
 from __future__ import annotations
 
-import ctypes
 import math
 import numbers
 import struct
@@ -89,7 +88,7 @@ _INTEGER_INPUTS = frozenset(p.name for p in INPUT_PORTS if p.type == "Integer")
 _N_IN = len(_INPUT_NAMES)
 # the io buffer of camt_controller_step_io: t, h, inputs, then the outputs (Integer ports as
 # int64, so that they unpack as Python ints)
-_IO_OUTPUTS = 2 + _N_IN
+_IO_OUTPUTS = _native.IO_OUTPUTS
 _pack = struct.Struct(f"{_IO_OUTPUTS}d").pack_into
 _unpack = struct.Struct("dqdqdd").unpack_from
 _OUT_OFFSET = 8 * _IO_OUTPUTS
@@ -118,8 +117,8 @@ class ShiftController:
         self.events: list[ControllerEvent] = []
         self._model = _model(p)
         self._ptr = self._model.ptr
-        self._io = (ctypes.c_double * (_IO_OUTPUTS + len(ControllerOutputs._fields)))()
-        self._iop = ctypes.addressof(self._io)
+        self._io = self._model.io  # t, h, inputs, outputs of camt_controller_step_io
+        self._iop = self._model.io_ptr
         self._c_step = _native.step_io
         self._h = math.nan  # the sample period of the core's h-dependent constants
         # views of the core's loop states (for inspection)
@@ -162,7 +161,8 @@ class ShiftController:
     @property
     def input_array(self) -> np.ndarray:
         """The inputs :meth:`step_array` reads when called without inputs: 8 doubles in port
-        order (Integer ports as exact doubles), owned by the controller; write into it."""
+        order (Integer ports as exact doubles), owned by the controller; write into it (a
+        :meth:`step` overwrites it with its own inputs)."""
         return self._model.inputs
 
     @property
@@ -258,7 +258,7 @@ class ShiftController:
         else:
             try:
                 rc = model.step_inputs(t, h)
-            except ctypes.ArgumentError:
+            except (TypeError, struct.error):
                 rc = model.step_inputs(_real("t", t, "s"), h)
         if rc:
             self._after(rc)
@@ -267,7 +267,7 @@ class ShiftController:
     # ----------------------------------------------------------------- helpers
     def _step_checked(self, t: Any, h: Any, inputs: Any) -> ControllerOutputs:
         """The step after the Python-only checks (types, shape); numbers are the core's."""
-        t, h, values = _normalize(t, h, inputs)
+        t, h, values = _normalize(self._model, t, h, inputs)
         _pack(self._io, 0, t, h, *values)
         if h != self._h:
             rc = self._first_with(h, lambda: self._c_step(self._ptr, self._iop))
@@ -316,9 +316,13 @@ def _model(params: ControllerParameters) -> _native.Model:
         raise ControllerParameterError(str(exc)) from None
 
 
-def _normalize(t: Any, h: Any, inputs: Any) -> tuple[float, float, list[float]]:
+def _normalize(
+    model: _native.Model, t: Any, h: Any, inputs: Any
+) -> tuple[float, float, list[float]]:
     """(t, h, inputs) as floats, or ControllerInputError for what only Python can see: a
-    wrong shape, a value that is not a number, a bool for an Integer port."""
+    wrong shape, a value that is not a number, a bool for an Integer port. A call with more
+    than one fault names the first in the order t, h, time order, inputs (the core checks
+    the values before the one of the wrong type)."""
     try:
         values = tuple(inputs)
     except TypeError:
@@ -328,15 +332,20 @@ def _normalize(t: Any, h: Any, inputs: Any) -> tuple[float, float, list[float]]:
             f"inputs must be a ControllerInputs (or a sequence of {_N_IN} values: "
             f"{', '.join(_INPUT_NAMES)}), got {inputs!r}"
         )
-    t = _real("t", t, "s")
-    h = _real("h", h, "s")
-    out = []
-    for name, value in zip(_INPUT_NAMES, values, strict=True):
-        if name in _INTEGER_INPUTS:
-            out.append(_integer(name, value))
-        else:
-            out.append(_real(name, value, _UNITS[name]))
-    return t, h, out
+    out: list[float] = []
+    items = (("t", t), ("h", h), *zip(_INPUT_NAMES, values, strict=True))
+    for name, value in items:
+        try:
+            if name in _INTEGER_INPUTS:
+                out.append(_integer(name, value))
+            else:
+                out.append(_real(name, value, _UNITS.get(name, "s")))
+        except ControllerInputError:
+            earlier = model.check_first(out, len(out))
+            if earlier:
+                raise ControllerInputError(earlier) from None
+            raise
+    return out[0], out[1], out[2:]
 
 
 def _real(name: str, value: Any, unit: str) -> float:
@@ -371,7 +380,7 @@ def initial_outputs(params: ControllerParameters, inputs: Sequence[Any]) -> Cont
     :class:`ControllerInputError` for inputs a step would refuse.
     """
     model = _model(params)
-    _, _, values = _normalize(0.0, 1.0, inputs)
+    _, _, values = _normalize(model, 0.0, 1.0, inputs)
     model.inputs[:] = values
     if model.initial_outputs() != _native.OK:
         raise ControllerInputError(model.message)

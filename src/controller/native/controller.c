@@ -275,6 +275,7 @@ int camt_controller_sample_rate_exceeded(const CamtControllerParams *p, double h
 /* ------------------------------------------------------------------ the model */
 size_t camt_controller_sizeof(void) { return sizeof(CamtController); }
 size_t camt_controller_state_sizeof(void) { return sizeof(CamtControllerState); }
+size_t camt_controller_params_sizeof(void) { return sizeof(CamtControllerParams); }
 
 static void init_state(CamtControllerState *s) {
     double h = s->h, alpha = s->alpha; /* the sample period survives a reset */
@@ -362,45 +363,58 @@ CamtStatus camt_controller_restore(CamtController *m, const CamtControllerState 
 /* ------------------------------------------------------------------ input checks */
 static int is_integer(double x) { return isfinite(x) && x == floor(x); }
 
-static CamtStatus check_inputs(CamtController *m, const double *in) {
-    char v[NUM];
-    for (int k = 0; k < CAMT_CONTROLLER_N_INPUTS; ++k) {
-        if (k == CAMT_CONTROLLER_IN_ENGAGED_GEAR || k == CAMT_CONTROLLER_IN_GEAR_REQUEST)
-            continue;
-        if (!isfinite(in[k]))
-            return fail(m->message, "input '%s' = %s %s is not finite",
-                        camt_controller_input_names[k], py_repr(v, in[k]), INPUT_UNITS[k]);
+/* The checks of a step in the order the Python implementation made them, item by item:
+ * item 0 is t, item 1 is h (and the time order), items 2 .. 9 are the inputs in port order.
+ * Only the first n_items items are checked (the binding asks for the items before one whose
+ * Python type is wrong, so that a multi-fault call names the same fault as before). */
+static CamtStatus check_items(CamtController *m, int with_time, double t, double h,
+                              const double *in, int n_items) {
+    char a[NUM], b[NUM], c[NUM], d[NUM];
+    if (with_time) {
+        if (n_items < 1) return CAMT_OK;
+        if (!isfinite(t)) return fail(m->message, "input 't' = %s s is not finite", py_repr(a, t));
+        if (n_items < 2) return CAMT_OK;
+        if (!isfinite(h)) return fail(m->message, "input 'h' = %s s is not finite", py_repr(a, h));
+        if (!(h > 0.0)) return fail(m->message, "step size h = %s s must be > 0", py_repr(a, h));
+        if (t < m->s.t_min)
+            return fail(m->message,
+                        "t = %s s is before the end of the previous step (t = %s s + h = %s s = "
+                        "%s s): time must not go backwards",
+                        py_repr(a, t), py_repr(b, m->s.t_last), py_repr(c, m->s.h),
+                        py_repr(d, m->s.t_last + m->s.h));
     }
-    double eg = in[CAMT_CONTROLLER_IN_ENGAGED_GEAR];
-    if (!is_integer(eg))
-        return fail(m->message, "input 'engaged_gear' must be an integer, got %s", py_repr(v, eg));
-    if (!(eg >= 0.0 && eg <= m->n_gears))
-        return fail(m->message,
-                    "input 'engaged_gear' = %s is out of range: allowed 0 (none) .. %d",
-                    py_int(v, eg), m->n_gears);
-    double req = in[CAMT_CONTROLLER_IN_GEAR_REQUEST];
-    if (!is_integer(req))
-        return fail(m->message, "input 'gear_request' must be an integer, got %s", py_repr(v, req));
+    int n = n_items - 2;
+    for (int k = 0; k < CAMT_CONTROLLER_N_INPUTS && k < n; ++k) {
+        double x = in[k];
+        if (k == CAMT_CONTROLLER_IN_ENGAGED_GEAR) {
+            if (!is_integer(x))
+                return fail(m->message, "input 'engaged_gear' must be an integer, got %s",
+                            py_repr(a, x));
+            if (!(x >= 0.0 && x <= m->n_gears))
+                return fail(m->message,
+                            "input 'engaged_gear' = %s is out of range: allowed 0 (none) .. %d",
+                            py_int(a, x), m->n_gears);
+        } else if (k == CAMT_CONTROLLER_IN_GEAR_REQUEST) {
+            if (!is_integer(x))
+                return fail(m->message, "input 'gear_request' must be an integer, got %s",
+                            py_repr(a, x));
+        } else if (!isfinite(x)) {
+            return fail(m->message, "input '%s' = %s %s is not finite",
+                        camt_controller_input_names[k], py_repr(a, x), INPUT_UNITS[k]);
+        }
+    }
     return CAMT_OK;
 }
 
-static CamtStatus check_step(CamtController *m, double t, double h, const double *in) {
-    char a[NUM], b[NUM], c[NUM], d[NUM];
-    if (!isfinite(t)) return fail(m->message, "input 't' = %s s is not finite", py_repr(a, t));
-    if (!isfinite(h)) return fail(m->message, "input 'h' = %s s is not finite", py_repr(a, h));
-    if (!(h > 0.0)) return fail(m->message, "step size h = %s s must be > 0", py_repr(a, h));
-    if (t < m->s.t_min)
-        return fail(m->message,
-                    "t = %s s is before the end of the previous step (t = %s s + h = %s s = %s "
-                    "s): time must not go backwards",
-                    py_repr(a, t), py_repr(b, m->s.t_last), py_repr(c, m->s.h),
-                    py_repr(d, m->s.t_last + m->s.h));
-    return check_inputs(m, in);
+CamtStatus camt_controller_check_step(CamtController *m, double t, double h,
+                                      const double inputs[CAMT_CONTROLLER_N_INPUTS],
+                                      int n_items) {
+    return check_items(m, 1, t, h, inputs, n_items);
 }
 
 CamtStatus camt_controller_initial_outputs(CamtController *m,
                                            const double inputs[CAMT_CONTROLLER_N_INPUTS]) {
-    if (check_inputs(m, inputs)) return CAMT_BAD_INPUT;
+    if (check_items(m, 0, 0.0, 0.0, inputs, 2 + CAMT_CONTROLLER_N_INPUTS)) return CAMT_BAD_INPUT;
     const CamtControllerParams *p = &m->p;
     double w1 = inputs[CAMT_CONTROLLER_IN_MOTOR_SPEED];
     double i_m = inputs[CAMT_CONTROLLER_IN_MOTOR_CURRENT];
@@ -601,7 +615,7 @@ static int advance(CamtController *m, double t, int eg, double xs, double w1, do
 
 CamtStatus camt_controller_step(CamtController *m, double t, double h,
                                 const double inputs[CAMT_CONTROLLER_N_INPUTS]) {
-    if (check_step(m, t, h, inputs)) return CAMT_BAD_INPUT;
+    if (check_items(m, 1, t, h, inputs, 2 + CAMT_CONTROLLER_N_INPUTS)) return CAMT_BAD_INPUT;
     CamtControllerState *s = &m->s;
     const CamtControllerParams *p = &m->p;
     const CamtControllerState before = *s;

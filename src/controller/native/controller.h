@@ -32,7 +32,7 @@ extern const char *const camt_controller_stage_names[7];
 /* A step logs at most three events (a request decision, a schedule decision, a stage
  * change); the buffer holds more so that the bound is never reached. */
 #define CAMT_CONTROLLER_MAX_EVENTS 8
-#define CAMT_CONTROLLER_REASON_SIZE 256
+#define CAMT_CONTROLLER_REASON_SIZE 400 /* a request for gear 1e308 fits */
 
 /* ------------------------------------------------------------------ profiles (profiles.c) */
 /* ψ(s): 1 for s <= 0, e·exp(−1/(1 − s²)) on (0, 1), 0 for s >= 1 (NaN for NaN). */
@@ -134,6 +134,7 @@ typedef struct {
 
 size_t camt_controller_sizeof(void);
 size_t camt_controller_state_sizeof(void);
+size_t camt_controller_params_sizeof(void);
 
 CamtStatus camt_controller_check_params(const CamtControllerParams *p, char *message);
 CamtStatus camt_controller_init(CamtController *m, const CamtControllerParams *p);
@@ -146,6 +147,11 @@ CamtStatus camt_controller_initial_outputs(CamtController *m,
                                            const double inputs[CAMT_CONTROLLER_N_INPUTS]);
 CamtStatus camt_controller_step(CamtController *m, double t, double h,
                                 const double inputs[CAMT_CONTROLLER_N_INPUTS]);
+/* The checks of camt_controller_step without the step: the first n_items of t, h (with the
+ * time order), inputs[0], inputs[1], … in that order (2 + N_INPUTS: all of them). */
+CamtStatus camt_controller_check_step(CamtController *m, double t, double h,
+                                      const double inputs[CAMT_CONTROLLER_N_INPUTS],
+                                      int n_items);
 void camt_controller_save(const CamtController *m, CamtControllerState *out);
 /* CAMT_BAD_INPUT (nothing changed) if `s` is not a state of a controller with m's params. */
 CamtStatus camt_controller_restore(CamtController *m, const CamtControllerState *s);
