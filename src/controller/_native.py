@@ -21,7 +21,9 @@ from camt_native import build, codegen
 from .ports import INPUT_PORTS, OUTPUT_PORTS
 
 LIBRARY = build.library("controller")
-lib = ctypes.CDLL(str(LIBRARY))
+# PyDLL: the calls keep the GIL (the core never blocks or calls back, and its step takes less
+# time than releasing and re-taking the GIL, which CDLL does on every call)
+lib = ctypes.PyDLL(str(LIBRARY))
 
 #: the generated CamtControllerParams, field for field
 Params = codegen.ctypes_param_struct("controller")
@@ -118,7 +120,8 @@ init = _declare("camt_controller_init", c_int, _P, POINTER(Params))
 reset = _declare("camt_controller_reset", None, _P)
 initial_outputs = _declare("camt_controller_initial_outputs", c_int, _P, POINTER(c_double))
 step = _declare("camt_controller_step", c_int, _P, c_double, c_double, POINTER(c_double))
-step_io = _declare("camt_controller_step_io", c_int, _P, c_void_p)
+step_io = _declare("camt_controller_step_io", c_int, _P)
+io_of = _declare("camt_controller_io", c_void_p, _P)
 check_step = _declare(
     "camt_controller_check_step", c_int, _P, c_double, c_double, POINTER(c_double), c_int
 )
@@ -210,12 +213,12 @@ class Model:
 
     Attributes: ``ptr`` (its address, the first argument of every core call), ``state`` (a
     :class:`State` view of ``m->s``, live), ``outputs`` (a numpy view of ``m->outputs``,
-    live, port order), ``io`` / ``io_ptr`` (the buffer of camt_controller_step_io: t, h,
-    inputs, outputs) and ``inputs`` (a numpy view of its inputs part).
+    live, port order), ``io`` (a byte memoryview of ``m->io``, camt_controller_step_io's
+    exchange buffer: t, h, inputs, outputs) and ``inputs`` (a numpy view of its inputs).
     """
 
-    __slots__ = ("_events", "_inputs_ptr", "_memory", "inputs", "io", "io_ptr", "outputs",
-                 "params", "ptr", "state")  # fmt: skip
+    __slots__ = ("_events", "_inputs_ptr", "_memory", "inputs", "io", "outputs", "params",
+                 "ptr", "state")  # fmt: skip
 
     def __init__(self, params) -> None:
         self.params = param_struct(params)
@@ -228,10 +231,9 @@ class Model:
         out = (c_double * N_OUTPUTS).from_address(outputs_of(self.ptr))
         self.outputs = np.ctypeslib.as_array(out)
         self._events = (Event * MAX_EVENTS).from_address(events_of(self.ptr))
-        self.io = (c_double * IO_SIZE)()
-        self.io_ptr = ctypes.addressof(self.io)
-        self.inputs = np.ctypeslib.as_array(self.io)[2 : 2 + N_INPUTS]
-        self._inputs_ptr = ctypes.cast(self.io_ptr + 16, POINTER(c_double))
+        self.io = memoryview((c_double * IO_SIZE).from_address(io_of(self.ptr))).cast("B")
+        self.inputs = np.frombuffer(self.io, dtype=np.float64)[2 : 2 + N_INPUTS]
+        self._inputs_ptr = ctypes.cast(io_of(self.ptr) + 16, POINTER(c_double))
 
     def __repr__(self) -> str:
         return f"Model({self.state!r})"
@@ -250,7 +252,7 @@ class Model:
         """camt_controller_step_io on t, h and the values in :attr:`inputs`; returns its code
         (CamtStatus + SAMPLE_RATE_WARNING + 16·n_events)."""
         _pack_time(self.io, 0, t, h)
-        return step_io(self.ptr, self.io_ptr)
+        return step_io(self.ptr)
 
     def initial_outputs(self) -> int:
         """camt_controller_initial_outputs on the values in :attr:`inputs`."""

@@ -118,7 +118,6 @@ class ShiftController:
         self._model = _model(p)
         self._ptr = self._model.ptr
         self._io = self._model.io  # t, h, inputs, outputs of camt_controller_step_io
-        self._iop = self._model.io_ptr
         self._c_step = _native.step_io
         self._h = math.nan  # the sample period of the core's h-dependent constants
         # views of the core's loop states (for inspection)
@@ -232,7 +231,7 @@ class ShiftController:
             _pack(self._io, 0, t, h, w1, i_m, ww, w3, eg, xs, Td, req)
         except (TypeError, ValueError, OverflowError, struct.error):
             return self._step_checked(t, h, inputs)
-        rc = self._c_step(self._ptr, self._iop)
+        rc = self._c_step(self._ptr)
         if rc:
             self._after(rc)
         return _new_tuple(ControllerOutputs, _unpack(self._io, _OUT_OFFSET))
@@ -270,9 +269,9 @@ class ShiftController:
         t, h, values = _normalize(self._model, t, h, inputs)
         _pack(self._io, 0, t, h, *values)
         if h != self._h:
-            rc = self._first_with(h, lambda: self._c_step(self._ptr, self._iop))
+            rc = self._first_with(h, lambda: self._c_step(self._ptr))
         else:
-            rc = self._c_step(self._ptr, self._iop)
+            rc = self._c_step(self._ptr)
         if rc:
             self._after(rc)
         return _new_tuple(ControllerOutputs, _unpack(self._io, _OUT_OFFSET))

@@ -735,7 +735,10 @@ CamtControllerEvent *camt_controller_events(CamtController *m) { return m->event
 int camt_controller_n_events(const CamtController *m) { return m->n_events; }
 const char *camt_controller_message(const CamtController *m) { return m->message; }
 
-int camt_controller_step_io(CamtController *m, double io[CAMT_CONTROLLER_IO_SIZE]) {
+double *camt_controller_io(CamtController *m) { return m->io; }
+
+int camt_controller_step_io(CamtController *m) {
+    double *io = m->io;
     CamtStatus status = camt_controller_step(m, io[0], io[1], io + 2);
     if (status != CAMT_OK) return (int)status;
     double *out = io + CAMT_CONTROLLER_IO_OUTPUTS;

@@ -114,6 +114,9 @@ typedef struct {
     double outputs[CAMT_CONTROLLER_N_OUTPUTS];      /* copy of the model's, for a restore */
 } CamtControllerState;
 
+#define CAMT_CONTROLLER_IO_OUTPUTS (2 + CAMT_CONTROLLER_N_INPUTS)
+#define CAMT_CONTROLLER_IO_SIZE (CAMT_CONTROLLER_IO_OUTPUTS + CAMT_CONTROLLER_N_OUTPUTS)
+
 typedef struct {
     CamtControllerParams p;
     CamtControllerState s;
@@ -124,6 +127,8 @@ typedef struct {
      * SampleRateWarning); the text is in message */
     int sample_rate_warning;
     char message[CAMT_MESSAGE_SIZE];
+    /* the binding's exchange buffer (camt_controller_step_io); not state */
+    double io[CAMT_CONTROLLER_IO_SIZE];
     /* caches, rebuilt from p by init and restore */
     int n_gears;
     double ratios[CAMT_MAX_TUPLE]; /* i1(g)·i2 */
@@ -160,14 +165,13 @@ CamtStatus camt_controller_restore(CamtController *m, const CamtControllerState 
 int camt_controller_sample_rate_exceeded(const CamtControllerParams *p, double h,
                                          char *message);
 
-/* For the Python binding, whose cheapest way into C is one buffer of doubles: io[0] = t,
- * io[1] = h, io[2 ..] = the inputs in port order; on CAMT_OK the outputs are written to
- * io[CAMT_CONTROLLER_IO_OUTPUTS ..], the Integer ports (gear_select, shift_stage) as int64
- * bit patterns so that they unpack as integers. Returns the CamtStatus, plus 8 if the
- * SampleRateWarning was raised, plus 16·n_events. */
-#define CAMT_CONTROLLER_IO_OUTPUTS (2 + CAMT_CONTROLLER_N_INPUTS)
-#define CAMT_CONTROLLER_IO_SIZE (CAMT_CONTROLLER_IO_OUTPUTS + CAMT_CONTROLLER_N_OUTPUTS)
-int camt_controller_step_io(CamtController *m, double io[CAMT_CONTROLLER_IO_SIZE]);
+/* For the Python binding, whose cheapest way into C is one pointer argument and one block
+ * of doubles: m->io[0] = t, m->io[1] = h, m->io[2 ..] = the inputs in port order; on
+ * CAMT_OK the outputs are written to m->io[CAMT_CONTROLLER_IO_OUTPUTS ..], the Integer ports
+ * (gear_select, shift_stage) as int64 bit patterns so that they unpack as integers. Returns
+ * the CamtStatus, plus 8 if the SampleRateWarning was raised, plus 16·n_events. */
+int camt_controller_step_io(CamtController *m);
+double *camt_controller_io(CamtController *m);
 /* Members, for the binding (which mirrors only CamtControllerState and CamtControllerEvent). */
 CamtControllerState *camt_controller_state(CamtController *m);
 double *camt_controller_outputs(CamtController *m);
