@@ -43,6 +43,8 @@ EVENT_NAMES = (
     "dog_grab",
 )
 OK, BAD_INPUT, BAD_STATE = 0, 1, 2
+#: camt_plant_step_call's return for OK with events located in the step
+STEP_EVENTS = 0x100
 
 _double = ctypes.c_double
 _int = ctypes.c_int

@@ -135,7 +135,6 @@ class Plant:
         self._model = core.model
         self._call = core.call
         self._out = core.outputs
-        self._n_events = core.n_events
         self._state = core.state
         self.events: list[PlantEvent] = []
         self._outputs: PlantOutputs | None = None
@@ -272,9 +271,7 @@ class Plant:
         call[5] = grade
         status = _STEP(self._model)
         if status:
-            self._fail(status)
-        if self._n_events.value:
-            self._collect_events()
+            self._after(status)
         vals = self._out.tolist()
         vals[_GEAR] = int(vals[_GEAR])
         vals.insert(0, t + h)
@@ -298,21 +295,20 @@ class Plant:
             raise  # pragma: no cover - step accepts what the memoryview refused
         status = _STEP(self._model)
         if status:
-            self._fail(status)
-        if self._n_events.value:
-            self._collect_events()
+            self._after(status)
         self._outputs = None
         return self._core.outputs
 
     # ---------------------------------------------------------------- internals
-    def _fail(self, status: int):
+    def _after(self, status: int) -> None:
+        """Events of an accepted step, or the error of a rejected one."""
+        if status == _native.STEP_EVENTS:
+            self.events.extend(PlantEvent(*e) for e in self._core.last_events())
+            return
         message = self._core.error()
         if status == _native.BAD_STATE:
             raise PlantStateError(message)
         raise PlantInputError(message)
-
-    def _collect_events(self) -> None:
-        self.events.extend(PlantEvent(*e) for e in self._core.last_events())
 
     def _make_outputs(self, time: float) -> PlantOutputs:
         vals = self._out.tolist()

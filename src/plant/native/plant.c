@@ -1199,9 +1199,11 @@ CamtStatus camt_plant_step(CamtPlant *m, double t, double h, const double inputs
     return CAMT_OK;
 }
 
-CamtStatus camt_plant_step_call(CamtPlant *m)
+int camt_plant_step_call(CamtPlant *m)
 {
     double inputs[CAMT_PLANT_N_INPUTS];
+    CamtStatus status;
     memcpy(inputs, m->call + 2, sizeof inputs);
-    return camt_plant_step(m, m->call[0], m->call[1], inputs);
+    status = camt_plant_step(m, m->call[0], m->call[1], inputs);
+    return status == CAMT_OK && m->n_events > 0 ? CAMT_PLANT_STEP_EVENTS : (int)status;
 }

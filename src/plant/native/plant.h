@@ -167,8 +167,11 @@ CamtStatus camt_plant_step(CamtPlant *m, double t, double h,
                            const double inputs[CAMT_PLANT_N_INPUTS]);
 /* camt_plant_step(m, call[0], call[1], call + 2) of the struct's `call` block: a binding
  * writes the six numbers in place and makes a one-argument foreign call (ctypes converts
- * each argument at a cost; one pointer is the cheapest call). */
-CamtStatus camt_plant_step_call(CamtPlant *m);
+ * each argument at a cost; one pointer is the cheapest call). Returns the CamtStatus, or
+ * CAMT_PLANT_STEP_EVENTS for CAMT_OK with events located in the step (n_events > 0), so
+ * that the common step needs one test. */
+#define CAMT_PLANT_STEP_EVENTS 0x100
+int camt_plant_step_call(CamtPlant *m);
 void camt_plant_save(const CamtPlant *m, CamtPlantState *out);
 /* Validates the state; outputs recomputed, caches dropped. */
 CamtStatus camt_plant_restore(CamtPlant *m, const CamtPlantState *s);
