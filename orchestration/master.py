@@ -69,6 +69,62 @@ class RunResult:
     controller_events: list | None = None
 
 
+#: where each signal lives in the master's signal vector (= a trace row, SIGNALS order)
+_PLANT_SLICE = slice(1, 1 + len(PLANT_OUT))
+_CTL_SLICE = slice(_PLANT_SLICE.stop, _PLANT_SLICE.stop + len(CTL_OUT))
+_DEMAND, _REQUEST, _GRADE = (SIGNALS.index(n) for n in EXTERNAL)
+#: each slave input's source in the signal vector, in input-port order
+_PLANT_SOURCES = np.array(
+    [_CTL_SLICE.start + i for i in _P_FROM_C] + [_GRADE], dtype=np.intp
+)  # fmt: skip
+_CTL_SOURCES = np.array([_PLANT_SLICE.start + i for i in _C_FROM_P] + [_DEMAND, _REQUEST],
+                        dtype=np.intp)  # fmt: skip
+
+
+class _ListSlave:
+    """The array interface (see slaves.FmuSlave) over a slave that has only the list one
+    (`set_inputs(list)`, `step`, `outputs` as a sequence)."""
+
+    def __init__(self, slave, n_inputs: int, n_outputs: int) -> None:
+        self._slave = slave
+        self.name = getattr(slave, "name", repr(slave))
+        self.input_order = np.arange(n_inputs, dtype=np.intp)
+        self.inputs = np.zeros(n_inputs)
+        self.outputs = np.zeros(n_outputs)
+
+    def initialize(self, start, stop, inputs) -> None:
+        self._slave.initialize(start, stop, inputs)
+        self.outputs[:] = self._slave.outputs
+
+    def bind_outputs(self, buffer) -> None:
+        buffer[:] = self.outputs
+        self.outputs = buffer
+
+    def push(self) -> None:
+        self._slave.set_inputs(self.inputs.tolist())
+
+    def step(self, t, h) -> None:
+        self._slave.step(t, h)
+        self.outputs[:] = self._slave.outputs
+
+    def advance(self, t, h) -> None:
+        self.push()
+        self.step(t, h)
+
+    def terminate(self) -> None:
+        self._slave.terminate()
+
+    @property
+    def events(self):
+        return getattr(self._slave, "events", [])
+
+
+def _array_slave(slave, role: str):
+    if hasattr(slave, "advance") and hasattr(slave, "input_order"):
+        return slave
+    return _ListSlave(slave, len(ROLES[role][0]), len(ROLES[role][1]))
+
+
 def run(
     scenario: Scenario,
     plant,
@@ -83,6 +139,11 @@ def run(
     `rows`: where to record, (n_steps + 1) × len(SIGNALS) float64 filled with NaN — an
     isolated run passes memory that its parent can read after a crash. A row's time is
     written last, so the recorded rows are exactly those with a time (:func:`recorded`).
+
+    Per step the master moves values in batches: the slaves' outputs are views of one
+    signal vector in trace-row order (`bind_outputs`), each slave's inputs are gathered
+    from it with one `take` through a precomputed index map, and recording copies the
+    vector into the step's row.
     """
     h, n, t0 = scenario.step, scenario.n_steps, 0.0
     # every communication point is kept (metrics need the full rate); the trace file is
@@ -93,37 +154,41 @@ def run(
         rows = np.full(shape, np.nan)
     elif rows.shape != shape or rows.dtype != np.float64:
         raise ValueError(f"rows: expected float64 {shape}, got {rows.dtype} {rows.shape}")
-    n_rec = 0
     clock = time.perf_counter
     in_slaves = 0.0
     wall0 = clock()
     k = 0
+    n_rec = 0
     error = None
-
-    def record(t, yp, yc, ext):
-        nonlocal n_rec
-        rows[n_rec, 1 : 1 + len(yp)] = yp
-        rows[n_rec, 1 + len(yp) : 1 + len(yp) + len(yc)] = yc
-        rows[n_rec, -3:] = ext
-        rows[n_rec, 0] = t  # last: a row with a time is complete
-        n_rec += 1
-
+    signals = np.zeros(len(SIGNALS))  # the master's signal vector: one trace row
+    rest, row_rest, row_time = signals[1:], rows[:, 1:], rows[:, 0]
+    plant_slave, controller_slave = plant, controller
+    plant, controller = _array_slave(plant, "plant"), _array_slave(controller, "controller")
     try:
         plant.initialize(t0, scenario.stop_time, None)
+        plant.bind_outputs(signals[_PLANT_SLICE])
         yp = plant.outputs
         demand, request = driver.torque_demand(t0), driver.gear_request(t0, yp)
         grade = driver.grade(t0, yp)
+        signals[_DEMAND], signals[_REQUEST], signals[_GRADE] = demand, request, grade
         if scenario.initialization == "exchange":
-            initial_inputs = [yp[i] for i in _C_FROM_P] + [demand, request]
+            initial_inputs = signals[_CTL_SOURCES].tolist()
         else:  # as Ecos and libcosim: no exchange before the first communication point
             initial_inputs = None
         controller.initialize(t0, scenario.stop_time, initial_inputs)
-        yc = controller.outputs
-        record(t0, yp, yc, (demand, request, grade))
+        controller.bind_outputs(signals[_CTL_SLICE])
+        # each slave's inputs, in its transfer order, from the signal vector
+        gather_p = _PLANT_SOURCES[plant.input_order]
+        gather_c = _CTL_SOURCES[controller.input_order]
+        take = signals.take  # mode "clip" (the indices are valid): no buffered copy of the result
+        p_in, c_in = plant.inputs, controller.inputs
+        row_rest[0] = rest
+        row_time[0] = t0  # last: a row with a time is complete
+        n_rec = 1
         jacobi = scenario.coupling == "jacobi"
         plant_first = scenario.order[0] == "plant"
-        pset, pstep = plant.set_inputs, plant.step
-        cset, cstep = controller.set_inputs, controller.step
+        ppush, pstep, padvance = plant.push, plant.step, plant.advance
+        cpush, cstep, cadvance = controller.push, controller.step, controller.advance
         if timed:  # time every call into a slave: what is left of the wall time is the master's
             spent = [0.0]
 
@@ -135,39 +200,46 @@ def run(
 
                 return call
 
-            pset, pstep, cset, cstep = map(timing, (pset, pstep, cset, cstep))
-        for k in range(n):
-            t = t0 + k * h
-            if jacobi:
-                yp, yc = plant.outputs, controller.outputs
-                grade = driver.grade(t, yp)
-                demand, request = driver.torque_demand(t), driver.gear_request(t, yp)
-                pset([yc[_P_FROM_C[0]], yc[_P_FROM_C[1]], yc[_P_FROM_C[2]], grade])
-                cset([yp[i] for i in _C_FROM_P] + [demand, request])
-                pstep(t, h)
-                cstep(t, h)
-            elif plant_first:
-                yc = controller.outputs
-                grade = driver.grade(t, plant.outputs)
-                pset([yc[_P_FROM_C[0]], yc[_P_FROM_C[1]], yc[_P_FROM_C[2]], grade])
-                pstep(t, h)
-                yp = plant.outputs
+            ppush, pstep, padvance, cpush, cstep, cadvance = map(
+                timing, (ppush, pstep, padvance, cpush, cstep, cadvance)
+            )
+        grade_of, demand_of, request_of = driver.grade, driver.torque_demand, driver.gear_request
+        chunk = 2000 if progress is not None else n
+        for start in range(0, n, chunk):
+            for k in range(start, min(start + chunk, n)):
+                t = t0 + k * h
                 t1 = t0 + (k + 1) * h
-                demand, request = driver.torque_demand(t1), driver.gear_request(t1, yp)
-                cset([yp[i] for i in _C_FROM_P] + [demand, request])
-                cstep(t, h)
-            else:
-                yp = plant.outputs
-                demand, request = driver.torque_demand(t), driver.gear_request(t, yp)
-                cset([yp[i] for i in _C_FROM_P] + [demand, request])
-                cstep(t, h)
-                yc = controller.outputs
-                grade = driver.grade(t, yp)
-                pset([yc[_P_FROM_C[0]], yc[_P_FROM_C[1]], yc[_P_FROM_C[2]], grade])
-                pstep(t, h)
-            record(t0 + (k + 1) * h, plant.outputs, controller.outputs, (demand, request, grade))
-            if progress is not None and (k + 1) % 2000 == 0:
-                progress(k + 1, n)
+                if jacobi:  # every output at t_k, every input set, both step from t_k
+                    signals[_GRADE] = grade_of(t, yp)
+                    signals[_DEMAND] = demand_of(t)
+                    signals[_REQUEST] = request_of(t, yp)
+                    take(gather_p, None, p_in, "clip")
+                    take(gather_c, None, c_in, "clip")
+                    ppush()
+                    cpush()
+                    pstep(t, h)
+                    cstep(t, h)
+                elif plant_first:  # the controller sees the plant at t_k+1
+                    signals[_GRADE] = grade_of(t, yp)
+                    take(gather_p, None, p_in, "clip")
+                    padvance(t, h)
+                    signals[_DEMAND] = demand_of(t1)
+                    signals[_REQUEST] = request_of(t1, yp)
+                    take(gather_c, None, c_in, "clip")
+                    cadvance(t, h)
+                else:  # the controller steps first, on the plant at t_k
+                    signals[_DEMAND] = demand_of(t)
+                    signals[_REQUEST] = request_of(t, yp)
+                    take(gather_c, None, c_in, "clip")
+                    cadvance(t, h)
+                    signals[_GRADE] = grade_of(t, yp)
+                    take(gather_p, None, p_in, "clip")
+                    padvance(t, h)
+                row_rest[k + 1] = rest
+                row_time[k + 1] = t1  # last: a row with a time is complete
+                n_rec = k + 2
+            if progress is not None:
+                progress(min(start + chunk, n), n)
         k = n
     except Exception as exc:  # a slave failure: keep what was computed
         error = exc
@@ -179,7 +251,7 @@ def run(
                 print(
                     f"warning: terminating {getattr(slave, 'name', slave)}: {exc}", file=sys.stderr
                 )
-    if progress is not None:
+    if progress is not None and k != n:
         progress(k, n)
     if timed and k:
         in_slaves = spent[0]
@@ -189,8 +261,8 @@ def run(
         wall_s=clock() - wall0,
         time_in_slaves_s=in_slaves,
         error=error,
-        plant_events=list(getattr(plant, "events", []) or []),
-        controller_events=list(getattr(controller, "events", []) or []),
+        plant_events=list(getattr(plant_slave, "events", []) or []),
+        controller_events=list(getattr(controller_slave, "events", []) or []),
     )
 
 

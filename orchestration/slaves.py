@@ -15,9 +15,13 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import ctypes
 import math
+import platform
 import shutil
-from dataclasses import dataclass, field
+import sys
+
+import numpy as np
 
 from controller import ControllerInputs, ShiftController, initial_outputs
 from controller.ports import INPUT_PORTS as CONTROLLER_INPUTS
@@ -53,37 +57,76 @@ class SlaveError(RuntimeError):
 
 
 # ---------------------------------------------------------------------- Python backend
-class PythonPlant:
+class _InProcess:
+    """The array interface of the in-process components (see FmuSlave): `inputs` in port
+    order, `outputs` in port order, `push()` (nothing to do), `step`, `advance`.
+
+    The component is called in one place, `_call_component(t, h)`: its array method
+    (`step_array`: the inputs array in, a view of the outputs back) when it has one, else its
+    object API with the inputs as a list (Integer ports as int)."""
+
+    _INPUTS: tuple = ()
+    _OUTPUTS: tuple = ()
+
+    def _setup_buffers(self) -> None:
+        self.input_order = np.arange(len(self._INPUTS), dtype=np.intp)
+        self.inputs = np.zeros(len(self._INPUTS))
+        self.outputs = np.zeros(len(self._OUTPUTS))
+        self._int_inputs = [k for k, p in enumerate(self._INPUTS) if p.type != "Real"]
+
+    def bind_outputs(self, buffer: np.ndarray) -> None:
+        buffer[:] = self.outputs
+        self.outputs = buffer
+
+    def _values(self) -> list:
+        values = self.inputs.tolist()
+        for k in self._int_inputs:
+            values[k] = int(values[k])
+        return values
+
+    def set_inputs(self, values) -> None:
+        self.inputs[:] = values
+
+    def push(self) -> None:
+        pass
+
+    def step(self, t: float, h: float) -> None:
+        try:
+            self.outputs[:] = self._call_component(t, h)
+        except Exception as exc:
+            raise SlaveError(self.name, "step", t, "error", str(exc)) from exc
+
+    advance = step
+
+
+class PythonPlant(_InProcess):
     """The plant component in-process (no FMI), with the FMU adapter's semantics."""
 
     name = "plant (python)"
+    _INPUTS, _OUTPUTS = PLANT_INPUTS, PLANT_OUTPUTS
 
     def __init__(self, parameters: dict) -> None:
         values = {p.name: p.start for p in PLANT_PARAMETERS}
         values.update(parameters)
-        self._values = values
+        self._values_at_start = values
         self._params = plant_parameters(values)
         self._plant: Plant | None = None
-        self._inputs = PlantInputs()
-        self.outputs: list = []
+        self._setup_buffers()
 
     def initialize(self, start: float, stop: float, inputs: list) -> None:
-        v = self._values
+        v = self._values_at_start
         init = consistent_initial_state(
             self._params, int(v["initial_gear"]), float(v["initial_vehicle_speed"]),
             float(v["initial_motor_torque"]), road_grade=float(v["initial_road_grade"]),
         )  # fmt: skip
         self._plant = Plant(self._params, init, start_time=start)
-        self.outputs = list(self._plant.outputs[1:])
+        self.outputs[:] = self._plant.outputs[1:]
 
-    def set_inputs(self, values: list) -> None:
-        self._inputs = PlantInputs(*values)
-
-    def step(self, t: float, h: float) -> None:
-        try:
-            self.outputs = list(self._plant.step(t, h, self._inputs)[1:])
-        except Exception as exc:
-            raise SlaveError(self.name, "step", t, "error", str(exc)) from exc
+    def _call_component(self, t: float, h: float):
+        plant = self._plant
+        if hasattr(plant, "step_array"):
+            return plant.step_array(t, h, self.inputs)
+        return plant.step(t, h, PlantInputs(*self._values()))[1:]
 
     def terminate(self) -> None:
         pass
@@ -93,31 +136,28 @@ class PythonPlant:
         return self._plant.events if self._plant else []
 
 
-class PythonController:
+class PythonController(_InProcess):
     """The shift controller in-process (no FMI), with the FMU adapter's semantics."""
 
     name = "controller (python)"
+    _INPUTS, _OUTPUTS = CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
 
     def __init__(self, parameters: dict) -> None:
         self._params = controller_parameters(parameters)
         self._ctl = ShiftController(self._params)
-        self._inputs: ControllerInputs | None = None
-        self.outputs: list = []
+        self._setup_buffers()
 
     def initialize(self, start: float, stop: float, inputs: list | None) -> None:
         if inputs is None:  # the FMU's start values
             inputs = [p.start for p in CONTROLLER_INPUTS]
-        self._inputs = ControllerInputs(*inputs)
-        self.outputs = list(initial_outputs(self._params, self._inputs))
+        self.inputs[:] = inputs
+        self.outputs[:] = initial_outputs(self._params, ControllerInputs(*self._values()))
 
-    def set_inputs(self, values: list) -> None:
-        self._inputs = ControllerInputs(*values)
-
-    def step(self, t: float, h: float) -> None:
-        try:
-            self.outputs = list(self._ctl.step(t + h, h, self._inputs))
-        except Exception as exc:
-            raise SlaveError(self.name, "step", t, "error", str(exc)) from exc
+    def _call_component(self, t: float, h: float):
+        ctl = self._ctl
+        if hasattr(ctl, "step_array"):
+            return ctl.step_array(t + h, h, self.inputs)
+        return ctl.step(t + h, h, ControllerInputs(*self._values()))
 
     def terminate(self) -> None:
         pass
@@ -278,12 +318,27 @@ class _StatusError(Exception):
         self.status = status
 
 
-@dataclass
-class _Batch:
-    """Value references of one type, and where their values go in the port-ordered list."""
+def _pointer(array: np.ndarray) -> ctypes.c_void_p:
+    """The address of a contiguous numpy buffer as a ctypes argument (the array must outlive
+    every call that receives it)."""
+    assert array.flags.c_contiguous
+    return ctypes.c_void_p(array.ctypes.data)
 
-    refs: list[int] = field(default_factory=list)
-    positions: list[int] = field(default_factory=list)
+
+#: The logger is variadic (a printf format, then its arguments), which ctypes cannot receive,
+#: and formatting an FMU's text as a format is unsafe (a %n in it writes memory: the fault
+#: FMU logs such text). So the format is taken verbatim, except the safe convention of
+#: native FMUs, the format "%s" with the text as its one argument: on the x86-64 System V
+#: and AArch64 (Linux) ABIs the first variadic argument after the five fixed ones arrives in
+#: the sixth integer register, which a six-argument callback receives; it is read only when
+#: the format is exactly "%s", i.e. when the FMU passed a string there.
+_FIRST_VARARG_IN_REGISTER = sys.platform.startswith("linux") and platform.machine() in (
+    "x86_64", "aarch64",
+)  # fmt: skip
+_LOGGER_WITH_ARGUMENT = ctypes.CFUNCTYPE(
+    None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p,
+    ctypes.c_void_p,
+)  # fmt: skip
 
 
 class FmuSlave:
@@ -295,6 +350,12 @@ class FmuSlave:
         parameters: start values of parameters, by FMU variable name after `port_map`.
         port_map: contract name → the FMU's variable name (a third-party FMU's own names).
         name: the instance name used in messages.
+
+    Besides the list interface (`set_inputs`, `step`), the master's array interface:
+    `inputs` is the float64 transfer buffer of the inputs in `input_order` (the Real input
+    ports, then the Integer ones: fmi2SetReal reads its leading part in place), `outputs`
+    the float64 buffer of the outputs in port order (fmi2GetReal writes it in place),
+    `push()` sets the inputs, `advance(t, h)` is push + step.
     """
 
     def __init__(self, path, role: str, parameters: dict, port_map: dict, name: str) -> None:
@@ -306,7 +367,7 @@ class FmuSlave:
         self.md = read_model_description(str(path))
         self.log: list[str] = []
         self.events: list = []
-        self._dead = False  # after Fatal: no further call
+        self._dead = [False]  # after Fatal: no further call (a cell: read by the hot path)
         self._slot = HEARTBEAT.register(name)
         self._hb = HEARTBEAT.slots  # after register: a full private record starts a new one
         self._code0 = 64.0 * self._slot
@@ -314,24 +375,29 @@ class FmuSlave:
         self._variables = {v.name: v for v in self.md.modelVariables}
         inputs, outputs = ROLES[role]
         rename = lambda n: port_map.get(n, n)  # noqa: E731
-        self._in = self._batches([rename(p.name) for p in inputs])
-        self._out = self._batches([rename(p.name) for p in outputs])
+        self._layout([self._variables[rename(p.name)] for p in inputs],
+                     [self._variables[rename(p.name)] for p in outputs])  # fmt: skip
         self._out_names = [
             p.name if rename(p.name) == p.name else f"{p.name} ({rename(p.name)})" for p in outputs
         ]
-        self._n_out = len(outputs)
         self._parameters = {port_map.get(k, k): v for k, v in parameters.items()}
 
-        def logger(_env, _instance, status, category, message):
-            line = f"{_STATUS.get(status, status)} {message.decode(errors='replace')}"
+        def logger(_env, _instance, status, category, message, first_argument=None):
+            if message == b"%s" and first_argument:  # the text passed as the one argument
+                message = ctypes.string_at(first_argument)
+            line = f"{_STATUS.get(status, status)} {(message or b'').decode(errors='replace')}"
             self.log.append(line)
             sink = LOG_SINK
             if sink is not None:
                 sink(name, line)
 
-        self._logger = fmi2CallbackLoggerTYPE(logger)  # keep a reference: C holds a pointer
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = self._logger
+        if _FIRST_VARARG_IN_REGISTER:
+            self._logger = _LOGGER_WITH_ARGUMENT(logger)  # a reference: C holds a pointer
+            callbacks.logger = ctypes.cast(self._logger, fmi2CallbackLoggerTYPE)
+        else:
+            self._logger = fmi2CallbackLoggerTYPE(logger)
+            callbacks.logger = self._logger
         self._beat("dlopen")  # loading the binary runs its static constructors
         self._fmu = FMU2Slave(
             guid=self.md.guid,
@@ -345,103 +411,182 @@ class FmuSlave:
             lambda: self._fmu.instantiate(callbacks=callbacks, loggingOn=True),
             "fmi2Instantiate",
         )
-        self.outputs: list = [0.0] * self._n_out
+        self._bind_hot_path()
+
+    def _layout(self, inputs: list, outputs: list) -> None:
+        """The transfer buffers and value-reference arrays, allocated once.
+
+        Inputs: Real ports first, then the others (Integer, Enumeration, Boolean: set as
+        fmi2Integer), each group in port order. Outputs: one fmi2GetReal writes all of them
+        in port order; the value reference at a non-Real port's place is a Real output's
+        (reading a variable twice is legal and has no effect), and the values that
+        fmi2GetInteger returns then overwrite those places.
+        """
+        real_in = [k for k, v in enumerate(inputs) if v.type == "Real"]
+        int_in = [k for k, v in enumerate(inputs) if v.type != "Real"]
+        self.input_order = np.array(real_in + int_in, dtype=np.intp)
+        self.inputs = np.zeros(len(inputs))
+        self._n_in_real = len(real_in)
+        self._vr_in_real = np.array([inputs[k].valueReference for k in real_in], np.uint32)
+        self._vr_in_int = np.array([inputs[k].valueReference for k in int_in], np.uint32)
+        self._in_int = np.zeros(len(int_in), np.int32)
+        real_out = [k for k, v in enumerate(outputs) if v.type == "Real"]
+        int_out = [k for k, v in enumerate(outputs) if v.type != "Real"]
+        stand_in = outputs[real_out[0]].valueReference if real_out else 0
+        self._vr_out_real = np.array(
+            [v.valueReference if v.type == "Real" else stand_in for v in outputs], np.uint32
+        )
+        self._n_out_real = len(outputs) if real_out else 0
+        self._out_real_positions = real_out
+        self._out_int_positions = np.array(int_out, dtype=np.intp)
+        self._vr_out_int = np.array([outputs[k].valueReference for k in int_out], np.uint32)
+        self._out_int = (ctypes.c_int * max(len(int_out), 1))()  # items read as Python ints
+        self.outputs = np.zeros(len(outputs))
+
+    def bind_outputs(self, buffer: np.ndarray) -> None:
+        """Read the outputs into `buffer` from now on (a contiguous float64 view, e.g. a part
+        of the master's signal vector), which becomes `outputs`."""
+        if buffer.shape != self.outputs.shape or buffer.dtype != np.float64:
+            raise ValueError(f"bind_outputs: expected float64 {self.outputs.shape}")
+        buffer[:] = self.outputs
+        self.outputs = buffer
         self._bind_hot_path()
 
     def _bind_hot_path(self) -> None:
-        """Raw ctypes entry points and preallocated arrays for the per-step calls.
+        """The per-step calls: the fmi2 functions with prebuilt ctypes arguments.
 
-        fmpy's convenience wrappers build new ctypes arrays and go through a generic
-        dispatcher on every call; the per-step path here resolves everything once and checks
-        the returned status itself (the same check: anything worse than Warning fails).
+        Fresh function objects over the same library handle without argtypes (fmpy's carry
+        argtypes, whose conversion costs per call), called with ctypes values made once:
+        the instance, value-reference arrays, counts and buffer addresses. fmi2DoStep keeps
+        argtypes for its two doubles. Every status is checked (anything worse than Warning
+        fails); the heartbeat gets the call's code before each call.
         """
-        from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2ValueReference
-
         fmu = self._fmu
-        raw = fmu._functions
-        comp = fmu.component
-
-        def arrays(batch: _Batch, ctype):
-            n = len(batch.refs)
-            return (fmi2ValueReference * n)(*batch.refs), (ctype * max(n, 1))(), n
-
-        (in_r, in_i), (out_r, out_i) = self._in, self._out
-        self._in_real, self._in_int = arrays(in_r, fmi2Real), arrays(in_i, fmi2Integer)
-        self._out_real, self._out_int = arrays(out_r, fmi2Real), arrays(out_i, fmi2Integer)
-        set_real, set_int = raw["fmi2SetReal"], raw["fmi2SetInteger"]
-        get_real, get_int = raw["fmi2GetReal"], raw["fmi2GetInteger"]
-        do_step = raw["fmi2DoStep"]
-        in_r_pos, in_i_pos = in_r.positions, in_i.positions
-        out_r_pos, out_i_pos = out_r.positions, out_i.positions
-        vr_in_r, buf_in_r, n_in_r = self._in_real
-        vr_in_i, buf_in_i, n_in_i = self._in_int
-        vr_out_r, buf_out_r, n_out_r = self._out_real
-        vr_out_i, buf_out_i, n_out_i = self._out_int
-        outputs = self.outputs
+        lib = ctypes.CDLL(fmu.dll._name, handle=fmu.dll._handle)
+        comp = ctypes.c_void_p(fmu.component)
+        set_real, set_int = lib.fmi2SetReal, lib.fmi2SetInteger
+        get_real, get_int = lib.fmi2GetReal, lib.fmi2GetInteger
+        do_step = lib.fmi2DoStep
+        do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+        for fn in (set_real, set_int, get_real, get_int, do_step):
+            fn.restype = ctypes.c_int
+        size = ctypes.c_size_t
+        n_in_real, n_in_int = self._n_in_real, len(self._vr_in_int)
+        n_out_real, n_out_int = self._n_out_real, len(self._vr_out_int)
+        c_n_in_real, c_n_in_int = size(n_in_real), size(n_in_int)
+        c_n_out_real, c_n_out_int = size(n_out_real), size(n_out_int)
+        vr_in_real, vr_in_int = _pointer(self._vr_in_real), _pointer(self._vr_in_int)
+        vr_out_real, vr_out_int = _pointer(self._vr_out_real), _pointer(self._vr_out_int)
+        inputs, outputs = self.inputs, self.outputs
+        in_real = _pointer(inputs)  # the Real inputs lead the input buffer
+        int_inputs = inputs[n_in_real:]
+        in_int_buf = self._in_int
+        in_int = _pointer(in_int_buf)
+        out_real = _pointer(outputs)
+        out_int_buf = self._out_int
+        out_int = ctypes.cast(out_int_buf, ctypes.c_void_p)
+        positions = self._out_int_positions
+        single = int(positions[0]) if n_out_int == 1 else None
+        put = outputs.put
+        values = outputs.tolist
+        isfinite = math.isfinite
         # the heartbeat (see Heartbeat): the call's code before each call, the time per step
         hb, code0, t_slot = self._hb, self._code0, 1 + self._slot
         c_set_real, c_set_int = code0 + _CALL["fmi2SetReal"], code0 + _CALL["fmi2SetInteger"]
         c_do_step, c_get_real = code0 + _CALL["fmi2DoStep"], code0 + _CALL["fmi2GetReal"]
         c_get_int = code0 + _CALL["fmi2GetInteger"]
-        isfinite = math.isfinite
+        dead, fail, name = self._dead, self._fail, self.name
+        last_ints = [None]
 
-        last_ints: list = [None]
-
-        def set_inputs(values) -> int:
-            buf_in_r[:n_in_r] = [values[k] for k in in_r_pos]  # one C-level copy
-            hb[0] = c_set_real
-            status = set_real(comp, vr_in_r, n_in_r, buf_in_r) if n_in_r else 0
-            if n_in_i:
-                ints = [int(values[k]) for k in in_i_pos]
-                if ints != last_ints[0]:  # gears and requests rarely change: set on change
-                    for j, v in enumerate(ints):
-                        buf_in_i[j] = v
+        def push_status() -> int:
+            """Set the inputs: 0 (or Warning) on success, else the failing status."""
+            if n_in_real:
+                hb[0] = c_set_real
+                status = set_real(comp, vr_in_real, c_n_in_real, in_real)
+                if status > 1:
+                    return status
+            if n_in_int:
+                key = int_inputs.tobytes()
+                if key != last_ints[0]:  # gears and requests rarely change: set on change
+                    in_int_buf[:] = int_inputs
                     hb[0] = c_set_int
-                    status = max(status, set_int(comp, vr_in_i, n_in_i, buf_in_i))
-                    last_ints[0] = ints
-            return status
+                    status = set_int(comp, vr_in_int, c_n_in_int, in_int)
+                    last_ints[0] = key
+                    if status > 1:
+                        return status
+            return 0
 
-        def step_and_read(t: float, h: float) -> tuple[int, str]:
-            """0 on success, a failing FMI status and the call, or -1: a non-finite output."""
+        def read_status() -> tuple[int, str]:
+            """Get the outputs into `outputs`: (0, "") or (failing status, call)."""
+            if n_out_real:
+                hb[0] = c_get_real
+                status = get_real(comp, vr_out_real, c_n_out_real, out_real)
+                if status > 1:
+                    return status, "getReal"
+            if n_out_int:
+                hb[0] = c_get_int
+                status = get_int(comp, vr_out_int, c_n_out_int, out_int)
+                if status > 1:
+                    return status, "getInteger"
+                if single is not None:
+                    outputs[single] = out_int_buf[0]
+                else:
+                    put(positions, out_int_buf[:n_out_int])
+            return 0, ""
+
+        def push() -> None:
+            if dead[0]:
+                raise SlaveError(name, "setReal/setInteger", hb[t_slot], "refused",
+                                 "the instance returned Fatal")  # fmt: skip
+            status = push_status()
+            if status:  # at the last communication point (the heartbeat's time of this FMU)
+                fail("setReal/setInteger", hb[t_slot], _StatusError(status))
+
+        def step_and_read(t: float, h: float) -> None:
+            if dead[0]:
+                raise SlaveError(name, "doStep", t, "refused", "the instance returned Fatal")
             hb[0] = c_do_step
             status = do_step(comp, t, h, 1)
             if status > 1:
-                return status, "doStep"
-            hb[0] = c_get_real
-            status = get_real(comp, vr_out_r, n_out_r, buf_out_r)
-            if status > 1:
-                return status, "getReal"
-            reals = buf_out_r[:n_out_r]  # one C-level copy
-            for k, v in zip(out_r_pos, reals, strict=True):
-                outputs[k] = v
-            if n_out_i:
-                hb[0] = c_get_int
-                status = get_int(comp, vr_out_i, n_out_i, buf_out_i)
-                if status > 1:
-                    return status, "getInteger"
-                for k, v in zip(out_i_pos, buf_out_i[:n_out_i], strict=True):
-                    outputs[k] = v
+                fail("doStep", t, _StatusError(status))
+            status, call = read_status()
+            if status:
+                fail(call, t, _StatusError(status))
             hb[t_slot] = t + h
-            if not isfinite(sum(reals)):  # one check per step; which one only if it fails
-                return -1, "fmi2DoStep"
-            return 0, ""
+            if not isfinite(sum(values())):  # one test per step; which port only if it fails
+                self._check_finite("fmi2DoStep", t)
 
-        self._set_inputs_raw, self._step_and_read = set_inputs, step_and_read
+        def push_step_and_read(t: float, h: float) -> None:
+            if dead[0]:
+                raise SlaveError(name, "doStep", t, "refused", "the instance returned Fatal")
+            status = push_status()
+            if status:
+                fail("setReal/setInteger", hb[t_slot], _StatusError(status))
+            hb[0] = c_do_step
+            status = do_step(comp, t, h, 1)
+            if status > 1:
+                fail("doStep", t, _StatusError(status))
+            status, call = read_status()
+            if status:
+                fail(call, t, _StatusError(status))
+            hb[t_slot] = t + h
+            if not isfinite(sum(values())):  # one test per step; which port only if it fails
+                self._check_finite("fmi2DoStep", t)
 
-    def _batches(self, names: list[str]) -> tuple[_Batch, _Batch]:
-        reals, ints = _Batch(), _Batch()
-        for k, n in enumerate(names):
-            v = self._variables[n]
-            batch = reals if v.type == "Real" else ints
-            batch.refs.append(v.valueReference)
-            batch.positions.append(k)
-        return reals, ints
+        self._push_status, self._read_status = push_status, read_status
+        # (a Python stack at a crash in the FMU names these: the step and its read)
+        self.push, self.step, self.advance = push, step_and_read, push_step_and_read
+
+    def set_inputs(self, values) -> None:
+        """The inputs in the contract's input-port order."""
+        self.inputs[:] = np.asarray(values, dtype=np.float64)[self.input_order]
+        self.push()
 
     def _beat(self, fmi_call: str) -> None:
         self._hb[0] = self._code0 + _CALL[fmi_call]
 
     def _call(self, call: str, t: float, fn, fmi_call: str | None = None):
-        if self._dead:
+        if self._dead[0]:
             raise SlaveError(self.name, call, t, "refused", "the instance returned Fatal before")
         if fmi_call is not None:
             self._beat(fmi_call)
@@ -453,22 +598,21 @@ class FmuSlave:
     def _check_finite(self, call: str, t: float) -> None:
         """A non-finite Real output is a failure of the FMU (it would poison the other slave's
         inputs silently): SlaveError naming the port(s). Only the Reals can be NaN or inf."""
-        reals, _ = self._out
-        bad = [
-            f"{self._out_names[k]} = {self.outputs[k]!r}"
-            for k in reals.positions
-            if not math.isfinite(self.outputs[k])
-        ]
+        out = self.outputs
+        bad = [f"{self._out_names[k]} = {float(out[k])!r}" for k in self._out_real_positions
+               if not math.isfinite(out[k])]  # fmt: skip
         if bad:  # else the sum overflowed: every value is finite
             detail = f"{', '.join(bad)} (read by fmi2GetReal)"
             raise SlaveError(self.name, call, t, "a non-finite output", detail, self.log)
 
     def _fail(self, call: str, t: float, exc: Exception):
         status_code = getattr(exc, "status", None)
-        if status_code is None:  # not an FMI status: a crash of the binding itself
+        if not isinstance(status_code, int):  # not an FMI status: a crash of the binding
+            if isinstance(exc, SlaveError):
+                raise exc
             raise SlaveError(self.name, call, t, "exception", repr(exc), self.log) from exc
         if status_code >= 4:
-            self._dead = True  # fmi2Fatal: the standard allows no further call
+            self._dead[0] = True  # fmi2Fatal: the standard allows no further call
         status = _STATUS.get(status_code, str(status_code))
         raise SlaveError(self.name, call, t, status, str(exc), self.log) from None
 
@@ -490,6 +634,10 @@ class FmuSlave:
             self._beat("fmi2SetBoolean")
             fmu.setBoolean([r for r, _ in bools], [v for _, v in bools])
 
+    def _raise_status(self, status: int) -> None:
+        if status:
+            raise _StatusError(status)
+
     def initialize(self, start: float, stop: float, inputs: list | None) -> None:
         fmu = self._fmu
         self._hb[1 + self._slot] = start
@@ -505,46 +653,21 @@ class FmuSlave:
         )  # fmt: skip
         self._call("setParameters", start, self._set_parameters)
         if inputs is not None:
-            self._call("setInputs", start, lambda: self.set_inputs(inputs))
+            self.inputs[:] = np.asarray(inputs, dtype=np.float64)[self.input_order]
+            self._call("setInputs", start, lambda: self._raise_status(self._push_status()))
         self._call(
             "exitInitializationMode", start, fmu.exitInitializationMode,
             "fmi2ExitInitializationMode",
         )  # fmt: skip
-        self._call("getOutputs", start, self._read)
+        self._call("getOutputs", start, lambda: self._raise_status(self._read_status()[0]))
         if self.log and any(m.startswith(("Error", "Fatal")) for m in self.log):
             raise SlaveError(
                 self.name, "exitInitializationMode", start, "Error", "see the log", self.log
             )
         self._check_finite("fmi2GetReal", start)
 
-    def set_inputs(self, values: list) -> None:
-        status = self._set_inputs_raw(values)
-        if status > 1:  # at the last communication point (the heartbeat's time of this FMU)
-            self._fail("setReal/setInteger", self._hb[1 + self._slot], _StatusError(status))
-
-    def _read(self) -> None:
-        reals, ints = self._out
-        fmu = self._fmu
-        out = self.outputs
-        self._beat("fmi2GetReal")
-        for k, v in zip(reals.positions, fmu.getReal(reals.refs), strict=True):
-            out[k] = v
-        if ints.refs:
-            self._beat("fmi2GetInteger")
-            for k, v in zip(ints.positions, fmu.getInteger(ints.refs), strict=True):
-                out[k] = v
-
-    def step(self, t: float, h: float) -> None:
-        if self._dead:
-            raise SlaveError(self.name, "doStep", t, "refused", "the instance returned Fatal")
-        status, call = self._step_and_read(t, h)
-        if status > 0:
-            self._fail(call, t, _StatusError(status))
-        elif status < 0:
-            self._check_finite(call, t)
-
     def terminate(self) -> None:
-        if self._dead:
+        if self._dead[0]:
             return
         self._beat("fmi2Terminate")
         with contextlib.suppress(Exception):  # after Error, terminate may be refused
