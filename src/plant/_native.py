@@ -199,6 +199,7 @@ class Core:
             ``LIB.camt_plant_step_call``.
         call: memoryview (format "d") of the struct's call block: t, h, the inputs in port
             order (what ``camt_plant_step_call`` steps with).
+        input_view: numpy view of the inputs in the call block (port order, writable).
         inputs: a ctypes array for ``camt_plant_step`` (port order).
         outputs: numpy view of the struct's outputs (port order), valid after init.
     """
@@ -213,6 +214,7 @@ class Core:
             .cast("B")
             .cast("d")
         )
+        self.input_view = np.frombuffer(self.model, np.float64, N_INPUTS, OFFSET_CALL + 16)
         self.outputs = np.frombuffer(self.model, np.float64, N_OUTPUTS, OFFSET_OUTPUTS)
         self.outputs.flags.writeable = False
         self.outputs_c = (_double * N_OUTPUTS).from_buffer(self.model, OFFSET_OUTPUTS)

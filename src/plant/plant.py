@@ -278,26 +278,34 @@ class Plant:
         out = self._outputs = _new_tuple(PlantOutputs, vals)
         return out
 
-    def step_array(self, t: float, h: float, inputs) -> np.ndarray:
-        """Like :meth:`step` for numbers only: `inputs` are 4 numbers in port order
-        (motor_voltage, gear_select, sleeve_force, road_grade); returns the core's outputs
-        in port order as a read-only numpy view that the next step overwrites
-        (:attr:`output_array`; engaged_gear as an exact float). The core checks every value;
-        a non-number raises PlantInputError through :meth:`step`'s checks.
+    def step_array(self, t: float, h: float, inputs=None) -> np.ndarray:
+        """The step on arrays, for an orchestrator: `inputs` are 4 numbers in port order
+        (motor_voltage, gear_select, sleeve_force, road_grade; the gear as an exact number),
+        or None for the values already in :attr:`input_array`. Returns :attr:`output_array`
+        (a live view in port order, overwritten by the next step; no PlantOutputs is built).
+        Same checks, errors and events as :meth:`step`.
         """
         call = self._call
         try:
+            if inputs is not None:
+                call[2], call[3], call[4], call[5] = inputs
             call[0] = t
             call[1] = h
-            call[2], call[3], call[4], call[5] = inputs
         except (TypeError, ValueError):
-            self.step(t, h, PlantInputs(*inputs))  # raises with the message
+            values = self._core.input_view.tolist() if inputs is None else inputs
+            self.step(t, h, PlantInputs(*values))  # raises with the message
             raise  # pragma: no cover - step accepts what the memoryview refused
         status = _STEP(self._model)
         if status:
             self._after(status)
         self._outputs = None
         return self._core.outputs
+
+    @property
+    def input_array(self) -> np.ndarray:
+        """The inputs :meth:`step_array` reads when called without inputs: 4 doubles in port
+        order, owned by the plant; write into it (a :meth:`step` overwrites it)."""
+        return self._core.input_view
 
     # ---------------------------------------------------------------- internals
     def _after(self, status: int) -> None:

@@ -271,3 +271,17 @@ def test_trace_matches_the_python_step(tmp_path):
     for a, b in zip(events, ref_events, strict=True):
         assert a[0] == pytest.approx(b[0], rel=1e-12, abs=1e-12)
         assert a[3] == pytest.approx(b[3], rel=1e-8, abs=1e-9)
+
+
+def test_step_array_reads_the_input_array(plant):
+    twin = Plant(plant.p)
+    twin.set_state(plant.get_state())
+    u = PlantInputs(120.0, 1, 0.0, 0.0)
+    twin.input_array[:] = u
+    for _ in range(20):
+        a = plant.step(plant.time, H, u)
+        b = twin.step_array(twin.time, H)
+        assert tuple(b) == a[1:]
+    twin.input_array[1] = 9.0
+    with pytest.raises(PlantInputError, match="gear_select = 9 at"):
+        twin.step_array(twin.time, H)
