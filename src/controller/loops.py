@@ -45,11 +45,14 @@ from . import _native
 from .parameters import ControllerParameters
 
 
-def _gains(params: ControllerParameters, struct, fill):
-    if not isinstance(params, ControllerParameters):
+def _gains(params, struct, fill):
+    """The gains struct of `params` (ControllerParameters, or the core's params struct)."""
+    if isinstance(params, ControllerParameters):
+        params = _native.param_struct(params)
+    elif not isinstance(params, _native.Params):
         raise TypeError(f"params must be ControllerParameters, got {type(params).__name__}")
     gains = struct()
-    fill(ctypes.byref(_native.param_struct(params)), ctypes.byref(gains))
+    fill(ctypes.byref(params), ctypes.byref(gains))
     return gains
 
 
@@ -69,9 +72,9 @@ class CurrentLoop:
         self._owner = None
 
     @classmethod
-    def _view(cls, params, owner, state) -> CurrentLoop:
+    def _view(cls, owner, state) -> CurrentLoop:
         """A loop on the state struct `state` that lives in `owner` (a controller core)."""
-        loop = cls(params)
+        loop = cls(owner.params)
         loop._state, loop._owner = state, owner
         return loop
 
@@ -136,9 +139,9 @@ class SpeedLoop:
         self._owner = None
 
     @classmethod
-    def _view(cls, params, owner, state) -> SpeedLoop:
+    def _view(cls, owner, state) -> SpeedLoop:
         """A loop on the state struct `state` that lives in `owner` (a controller core)."""
-        loop = cls(params)
+        loop = cls(owner.params)
         loop._state, loop._owner = state, owner
         return loop
 

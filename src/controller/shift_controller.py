@@ -57,7 +57,7 @@ Python-side objects (the event list, the SampleRateWarning, the state as a JSON 
 ways to step it:
 
 * :meth:`ShiftController.step` — ``ControllerOutputs`` from a ``ControllerInputs`` (or any
-  8-sequence): the general API, about a microsecond per call;
+  8-sequence): the general API, ~1–2 µs per call (a ctypes call, a struct pack and unpack);
 * :meth:`ShiftController.step_array` — the orchestrator's path: the inputs as an array of
   8 doubles (Integer ports as exact doubles), written into :attr:`ShiftController.input_array`
   (or passed), the outputs as a live numpy view :attr:`ShiftController.output_array`.
@@ -78,7 +78,7 @@ from . import _native
 from .errors import ControllerInputError, ControllerParameterError, SampleRateWarning
 from .loops import CurrentLoop, SpeedLoop
 from .parameters import ControllerParameters
-from .ports import INPUT_PORTS, ControllerOutputs
+from .ports import INPUT_PORTS, OUTPUT_PORTS, ControllerOutputs
 from .stages import FAULT, ControllerEvent
 
 _new_tuple = tuple.__new__
@@ -90,7 +90,9 @@ _N_IN = len(_INPUT_NAMES)
 # int64, so that they unpack as Python ints)
 _IO_OUTPUTS = _native.IO_OUTPUTS
 _pack = struct.Struct(f"{_IO_OUTPUTS}d").pack_into
-_unpack = struct.Struct("dqdqdd").unpack_from
+_unpack = struct.Struct(
+    "".join("q" if p.type == "Integer" else "d" for p in OUTPUT_PORTS)
+).unpack_from
 _OUT_OFFSET = 8 * _IO_OUTPUTS
 _STATUS = 7
 _WARNING = _native.SAMPLE_RATE_WARNING
@@ -121,8 +123,8 @@ class ShiftController:
         self._c_step = _native.step_io
         self._h = math.nan  # the sample period of the core's h-dependent constants
         # views of the core's loop states (for inspection)
-        self._current = CurrentLoop._view(p, self._model, self._model.state.current)
-        self._speed = SpeedLoop._view(p, self._model, self._model.state.speed)
+        self._current = CurrentLoop._view(self._model, self._model.state.current)
+        self._speed = SpeedLoop._view(self._model, self._model.state.speed)
 
     # ----------------------------------------------------------------- public state
     @property

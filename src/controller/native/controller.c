@@ -440,6 +440,8 @@ static int enter(CamtController *m, double t, int stage, const char *reason) {
     return stage;
 }
 
+/* The fault reason is written into s at the end of a successful step (a rolled-back step
+ * must leave it as it was, and the rollback copies only the part of s before it). */
 static int fault(CamtController *m, double t, const char *format, ...) {
     char reason[CAMT_CONTROLLER_REASON_SIZE - 32]; /* room for the stage name */
     va_list args;
@@ -447,9 +449,10 @@ static int fault(CamtController *m, double t, const char *format, ...) {
     vsnprintf(reason, sizeof reason, format, args);
     va_end(args);
     m->s.queued = 0;
-    snprintf(m->s.fault_reason, sizeof m->s.fault_reason, "%s: %s", STAGE_NAME(m->s.stage),
+    snprintf(m->new_fault_reason, sizeof m->new_fault_reason, "%s: %s", STAGE_NAME(m->s.stage),
              reason);
-    return enter(m, t, CAMT_STAGE_FAULT, m->s.fault_reason);
+    m->fault_pending = 1;
+    return enter(m, t, CAMT_STAGE_FAULT, m->new_fault_reason);
 }
 
 #define LOG(m, t, ...) add_event(m, t, (m)->s.stage, (m)->s.stage, __VA_ARGS__)
@@ -618,7 +621,10 @@ CamtStatus camt_controller_step(CamtController *m, double t, double h,
     if (check_items(m, 1, t, h, inputs, 2 + CAMT_CONTROLLER_N_INPUTS)) return CAMT_BAD_INPUT;
     CamtControllerState *s = &m->s;
     const CamtControllerParams *p = &m->p;
-    const CamtControllerState before = *s;
+    /* for a rollback: the state up to fault_reason (which only the commit below writes) */
+    char before[offsetof(CamtControllerState, fault_reason)];
+    memcpy(before, s, sizeof before);
+    m->fault_pending = 0;
     double w1 = inputs[CAMT_CONTROLLER_IN_MOTOR_SPEED];
     double i_m = inputs[CAMT_CONTROLLER_IN_MOTOR_CURRENT];
     double ww = inputs[CAMT_CONTROLLER_IN_WHEEL_SPEED];
@@ -705,7 +711,7 @@ CamtStatus camt_controller_step(CamtController *m, double t, double h,
     if (!isfinite(V) || !isfinite(tq) || !isfinite(wref) || !isfinite(s->current.integral) ||
         !isfinite(s->speed.integral)) {
         char a[NUM];
-        *s = before;
+        memcpy(s, before, sizeof before);
         m->n_events = 0;
         m->sample_rate_warning = 0;
         snprintf(m->message, CAMT_MESSAGE_SIZE,
@@ -714,6 +720,7 @@ CamtStatus camt_controller_step(CamtController *m, double t, double h,
                  py_repr(a, t));
         return CAMT_BAD_STATE;
     }
+    if (m->fault_pending) memcpy(s->fault_reason, m->new_fault_reason, sizeof s->fault_reason);
     s->T_prev = tq;
     s->t_last = t;
     s->t_min = t + h - CAMT_CONTROLLER_TIME_RTOL * (fabs(t) + h);

@@ -110,6 +110,7 @@ typedef struct {
     int gear_from, target, queued;
     CamtCurrentLoopState current;
     CamtSpeedLoopState speed;
+    /* the last two members are written only when a step succeeds */
     char fault_reason[CAMT_CONTROLLER_REASON_SIZE]; /* "" unless in fault */
     double outputs[CAMT_CONTROLLER_N_OUTPUTS];      /* copy of the model's, for a restore */
 } CamtControllerState;
@@ -127,6 +128,9 @@ typedef struct {
      * SampleRateWarning); the text is in message */
     int sample_rate_warning;
     char message[CAMT_MESSAGE_SIZE];
+    /* scratch of a step: the fault reason it sets (written into s when the step succeeds) */
+    int fault_pending;
+    char new_fault_reason[CAMT_CONTROLLER_REASON_SIZE];
     /* the binding's exchange buffer (camt_controller_step_io); not state */
     double io[CAMT_CONTROLLER_IO_SIZE];
     /* caches, rebuilt from p by init and restore */
