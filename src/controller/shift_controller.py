@@ -90,6 +90,7 @@ _N_IN = len(_INPUT_NAMES)
 # int64, so that they unpack as Python ints)
 _IO_OUTPUTS = _native.IO_OUTPUTS
 _pack = struct.Struct(f"{_IO_OUTPUTS}d").pack_into
+_pack_time = struct.Struct("2d").pack_into
 _unpack = struct.Struct(
     "".join("q" if p.type == "Integer" else "d" for p in OUTPUT_PORTS)
 ).unpack_from
@@ -121,6 +122,8 @@ class ShiftController:
         self._ptr = self._model.ptr
         self._io = self._model.io  # t, h, inputs, outputs of camt_controller_step_io
         self._c_step = _native.step_io
+        self._inputs = self._model.inputs  # numpy view of the inputs part of _io
+        self._outputs = self._model.outputs  # numpy view of the core's outputs
         self._h = math.nan  # the sample period of the core's h-dependent constants
         # views of the core's loop states (for inspection)
         self._current = CurrentLoop._view(self._model, self._model.state.current)
@@ -239,31 +242,28 @@ class ShiftController:
         return _new_tuple(ControllerOutputs, _unpack(self._io, _OUT_OFFSET))
 
     def step_array(self, t: float, h: float, inputs: Any = None) -> np.ndarray:
-        """The step on an array: `inputs` are 8 numbers in port order (Integer ports as exact
-        doubles), or None for the values already in :attr:`input_array`. Returns
-        :attr:`output_array` (a live view, overwritten by the next step). Same checks, errors,
-        events and warnings as :meth:`step`.
+        """The step on arrays, for a master: `inputs` are 8 numbers in port order (a numpy
+        array, list or tuple; Integer ports as exact doubles), or None for the values already
+        in :attr:`input_array`. Returns :attr:`output_array` (a live view, overwritten by the
+        next step; Integer ports as doubles). Same checks, errors, events and warnings as
+        :meth:`step`.
         """
-        model = self._model
-        if inputs is not None:
-            try:
-                model.inputs[:] = inputs
-            except (TypeError, ValueError) as exc:
-                raise ControllerInputError(
-                    f"inputs must be {_N_IN} numbers in port order ({', '.join(_INPUT_NAMES)}), "
-                    f"got {inputs!r}: {exc}"
-                ) from None
-        if h != self._h:
-            t, h = _real("t", t, "s"), _real("h", h, "s")
-            rc = self._first_with(h, lambda: model.step_inputs(t, h), stacklevel=3)
-        else:
-            try:
-                rc = model.step_inputs(t, h)
-            except (TypeError, struct.error):
-                rc = model.step_inputs(_real("t", t, "s"), h)
+        try:
+            if h != self._h:
+                raise TypeError  # a new sample period: see _step_array_checked
+            if inputs is None:
+                _pack_time(self._io, 0, t, h)
+            elif inputs.__class__ is np.ndarray:
+                self._inputs[:] = inputs
+                _pack_time(self._io, 0, t, h)
+            else:
+                _pack(self._io, 0, t, h, *inputs)
+        except (TypeError, ValueError, OverflowError, struct.error):
+            return self._step_array_checked(t, h, inputs)
+        rc = self._c_step(self._ptr)
         if rc:
             self._after(rc)
-        return model.outputs
+        return self._outputs
 
     # ----------------------------------------------------------------- helpers
     def _step_checked(self, t: Any, h: Any, inputs: Any) -> ControllerOutputs:
@@ -277,6 +277,25 @@ class ShiftController:
         if rc:
             self._after(rc)
         return _new_tuple(ControllerOutputs, _unpack(self._io, _OUT_OFFSET))
+
+    def _step_array_checked(self, t: Any, h: Any, inputs: Any) -> np.ndarray:
+        t, h = _real("t", t, "s"), _real("h", h, "s")
+        if inputs is not None:
+            try:
+                self._inputs[:] = inputs
+            except (TypeError, ValueError) as exc:
+                raise ControllerInputError(
+                    f"inputs must be {_N_IN} numbers in port order ({', '.join(_INPUT_NAMES)}), "
+                    f"got {inputs!r}: {exc}"
+                ) from None
+        _pack_time(self._io, 0, t, h)
+        if h != self._h:
+            rc = self._first_with(h, lambda: self._c_step(self._ptr))
+        else:
+            rc = self._c_step(self._ptr)
+        if rc:
+            self._after(rc)
+        return self._outputs
 
     def _first_with(self, h: float, call, stacklevel: int = 4) -> int:
         """A step with a new sample period: pass the SampleRateWarning on, and undo the step
