@@ -1,8 +1,12 @@
-"""Shift controller of the clutchless-AMT electric vehicle (pure Python, no FMI imports).
+"""Shift controller of the clutchless-AMT electric vehicle (no FMI imports).
 
 from controller import ShiftController, ControllerParameters, ControllerInputs
 ctl = ShiftController(ControllerParameters.from_mapping({"t_D": 0.2}))
 out = ctl.step(t, h, ControllerInputs(...))   # applied by the plant over [t, t + h]
+v = ctl.step_array(t, h, inputs_array)         # the same on arrays (a live numpy view)
+
+The computation is the C core in ``native/`` (docs/NATIVE.md), loaded through ``_native``
+(ctypes) and compiled on first import; parameters and ports stay declared here in Python.
 """
 
 from .errors import (
