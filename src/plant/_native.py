@@ -137,9 +137,14 @@ def _load():
 
 
 LIB = _load()
-_offsets = (ctypes.c_size_t * 6)()
-LIB.camt_plant_offsets(_offsets, 6)
-OFFSET_STATE, OFFSET_OUTPUTS, OFFSET_N_EVENTS, OFFSET_EVENTS, OFFSET_MESSAGE, OFFSET_CALL = _offsets
+_offsets = (ctypes.c_size_t * 7)()
+LIB.camt_plant_offsets(_offsets, 7)
+(OFFSET_STATE, OFFSET_OUTPUTS, OFFSET_N_EVENTS, OFFSET_EVENTS, OFFSET_MESSAGE, OFFSET_CALL,
+ OFFSET_PACKED) = _offsets  # fmt: skip
+#: struct formats of the call block (t, h, inputs) and of the packed outputs (time, then
+#: the outputs with Integer ports as int64)
+CALL_FORMAT = "=" + "d" * (2 + N_INPUTS)
+PACKED_FORMAT = "=d" + "".join("q" if p.type == "Integer" else "d" for p in OUTPUT_PORTS)
 MAX_EVENTS = 96  # plant.h CAMT_PLANT_MAX_EVENTS
 MODEL_SIZE = LIB.camt_plant_sizeof()
 

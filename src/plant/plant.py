@@ -21,6 +21,7 @@ numpy view of the outputs in port order out (no PlantOutputs built).
 from __future__ import annotations
 
 import numbers
+import struct
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -94,7 +95,10 @@ class PlantEvent:
 
 
 _new_tuple = tuple.__new__
-_GEAR = _native.OUTPUT_NAMES.index("engaged_gear")
+_pack_call = struct.Struct(_native.CALL_FORMAT).pack_into
+_pack_time = struct.Struct("=2d").pack_into
+_unpack_outputs = struct.Struct(_native.PACKED_FORMAT).unpack_from
+_CALL, _PACKED = _native.OFFSET_CALL, _native.OFFSET_PACKED
 _STEP = _native.LIB.camt_plant_step_call
 
 
@@ -133,8 +137,7 @@ class Plant:
         if status != _native.OK:
             raise PlantInputError(core.error())
         self._model = core.model
-        self._call = core.call
-        self._out = core.outputs
+
         self._state = core.state
         self.events: list[PlantEvent] = []
         self._outputs: PlantOutputs | None = None
@@ -160,7 +163,7 @@ class Plant:
         """Outputs at the current time."""
         out = self._outputs
         if out is None:
-            out = self._outputs = self._make_outputs(self._state.time)
+            out = self._outputs = self._make_outputs()
         return out
 
     @property
@@ -262,20 +265,12 @@ class Plant:
             and h.__class__ is float
         ):
             t, h, V, gear, force, grade = _coerce(t, h, V, gear, force, grade, self.p.n_gears)
-        call = self._call
-        call[0] = t
-        call[1] = h
-        call[2] = V
-        call[3] = gear
-        call[4] = force
-        call[5] = grade
-        status = _STEP(self._model)
+        model = self._model
+        _pack_call(model, _CALL, t, h, V, gear, force, grade)
+        status = _STEP(model)
         if status:
             self._after(status)
-        vals = self._out.tolist()
-        vals[_GEAR] = int(vals[_GEAR])
-        vals.insert(0, t + h)
-        out = self._outputs = _new_tuple(PlantOutputs, vals)
+        out = self._outputs = _new_tuple(PlantOutputs, _unpack_outputs(model, _PACKED))
         return out
 
     def step_array(self, t: float, h: float, inputs=None) -> np.ndarray:
@@ -285,17 +280,17 @@ class Plant:
         (a live view in port order, overwritten by the next step; no PlantOutputs is built).
         Same checks, errors and events as :meth:`step`.
         """
-        call = self._call
+        model = self._model
         try:
-            if inputs is not None:
-                call[2], call[3], call[4], call[5] = inputs
-            call[0] = t
-            call[1] = h
-        except (TypeError, ValueError):
+            if inputs is None:
+                _pack_time(model, _CALL, t, h)
+            else:
+                _pack_call(model, _CALL, t, h, *inputs)
+        except (TypeError, struct.error):
             values = self._core.input_view.tolist() if inputs is None else inputs
             self.step(t, h, PlantInputs(*values))  # raises with the message
-            raise  # pragma: no cover - step accepts what the memoryview refused
-        status = _STEP(self._model)
+            raise  # pragma: no cover - step accepts what struct refused
+        status = _STEP(model)
         if status:
             self._after(status)
         self._outputs = None
@@ -318,11 +313,8 @@ class Plant:
             raise PlantStateError(message)
         raise PlantInputError(message)
 
-    def _make_outputs(self, time: float) -> PlantOutputs:
-        vals = self._out.tolist()
-        vals[_GEAR] = int(vals[_GEAR])
-        vals.insert(0, time)
-        return _new_tuple(PlantOutputs, vals)
+    def _make_outputs(self) -> PlantOutputs:
+        return _new_tuple(PlantOutputs, _unpack_outputs(self._model, _PACKED))
 
 
 def _coerce(t, h, V, gear, force, grade, n_gears: int) -> tuple:

@@ -8,6 +8,7 @@
 #include <float.h>
 #include <math.h>
 #include <stddef.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -39,7 +40,8 @@ int camt_plant_offsets(size_t *out, int n)
 {
     const size_t offsets[] = {offsetof(CamtPlant, s), offsetof(CamtPlant, outputs),
                               offsetof(CamtPlant, n_events), offsetof(CamtPlant, events),
-                              offsetof(CamtPlant, message), offsetof(CamtPlant, call)};
+                              offsetof(CamtPlant, message), offsetof(CamtPlant, call),
+                              offsetof(CamtPlant, packed_outputs)};
     int k, count = (int)(sizeof offsets / sizeof offsets[0]);
     if (n < count) count = n;
     for (k = 0; k < count; ++k) out[k] = offsets[k];
@@ -529,6 +531,12 @@ static void make_outputs(CamtPlant *m)
     o[CAMT_PLANT_OUT_ENERGY_STORED] = stored - m->s.initial_stored + flows[CAMT_FLOW_GRADE_WORK];
     o[CAMT_PLANT_OUT_ENERGY_DISSIPATED] = flows[CAMT_FLOW_DISSIPATED] + m->s.lock_loss;
     o[CAMT_PLANT_OUT_ENERGY_ROAD_WORK] = flows[CAMT_FLOW_ROAD_RESISTANCE_WORK];
+    {
+        int64_t gear = sl->meshed ? side : 0;
+        m->packed_outputs[0] = m->s.time;
+        memcpy(m->packed_outputs + 1, o, sizeof m->outputs);
+        memcpy(m->packed_outputs + 1 + CAMT_PLANT_OUT_ENGAGED_GEAR, &gear, sizeof gear);
+    }
 }
 
 /* ------------------------------------------------------------------ init, save, restore */

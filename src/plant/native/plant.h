@@ -117,6 +117,10 @@ typedef struct {
     char message[CAMT_MESSAGE_SIZE];
     /* the arguments of camt_plant_step_call: t, h, then the inputs in port order */
     double call[2 + CAMT_PLANT_N_INPUTS];
+    /* the outputs again for a binding that unpacks them in one go: time, then the outputs
+     * in port order with the Integer ports as int64 (struct format "=d10dq8d" for the
+     * plant's ports) */
+    double packed_outputs[1 + CAMT_PLANT_N_OUTPUTS];
 
     /* ---- caches and derived constants (not state) ---- */
     int n_gears;
@@ -148,7 +152,8 @@ typedef struct {
 size_t camt_plant_sizeof(void);
 size_t camt_plant_state_sizeof(void);
 /* Byte offsets of the members a binding reads in place, in this order: s, outputs,
- * n_events, events, message, call; returns how many were written (at most n). */
+ * n_events, events, message, call, packed_outputs; returns how many were written (at most
+ * n). */
 int camt_plant_offsets(size_t *out, int n);
 
 /* Ranges of PlantParameters' metadata and _check_relations, with Python's messages. */
