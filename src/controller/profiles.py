@@ -33,6 +33,7 @@ uses; these are their Python entry points (scalars; NaN refused here).
 from __future__ import annotations
 
 import ctypes
+import math
 
 from . import _native
 
@@ -70,8 +71,11 @@ def psi_and_slope(s: float) -> tuple[float, float]:
 
 #: s at which |dψ/ds| is largest, 3^(−1/4).
 PSI_STEEPEST_S = 3.0**-0.25
-#: max |dψ/ds| on [0, 1]; a profile of duration t_stage has max slope PSI_MAX_SLOPE/t_stage.
-PSI_MAX_SLOPE = -psi_slope(PSI_STEEPEST_S)
+#: max |dψ/ds| on [0, 1]; a profile of duration t_stage has max slope PSI_MAX_SLOPE/t_stage
+#: (the closed form of the module docstring; −psi_slope(PSI_STEEPEST_S) is within 1 ulp).
+PSI_MAX_SLOPE = (2.0 * PSI_STEEPEST_S * math.e * math.exp(-1.0 / (1.0 - PSI_STEEPEST_S**2))) / (
+    1.0 - PSI_STEEPEST_S**2
+) ** 2
 
 
 def torque_release(t: float, t0: float, duration: float, T0: float) -> float:
