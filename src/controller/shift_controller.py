@@ -122,7 +122,6 @@ class ShiftController:
         self._ptr = self._model.ptr
         self._io = self._model.io  # t, h, inputs, outputs of camt_controller_step_io
         self._c_step = _native.step_io
-        self._inputs = self._model.inputs  # numpy view of the inputs part of _io
         self._outputs = self._model.outputs  # numpy view of the core's outputs
         self._h = math.nan  # the sample period of the core's h-dependent constants
         # views of the core's loop states (for inspection)
@@ -254,7 +253,7 @@ class ShiftController:
             if inputs is None:
                 _pack_time(self._io, 0, t, h)
             elif inputs.__class__ is np.ndarray:
-                self._inputs[:] = inputs
+                self._model.inputs[:] = inputs
                 _pack_time(self._io, 0, t, h)
             else:
                 _pack(self._io, 0, t, h, *inputs)
@@ -282,7 +281,7 @@ class ShiftController:
         t, h = _real("t", t, "s"), _real("h", h, "s")
         if inputs is not None:
             try:
-                self._inputs[:] = inputs
+                self._model.inputs[:] = inputs
             except (TypeError, ValueError) as exc:
                 raise ControllerInputError(
                     f"inputs must be {_N_IN} numbers in port order ({', '.join(_INPUT_NAMES)}), "
