@@ -46,9 +46,10 @@ def compiler() -> str:
     return cc
 
 
-def generated_headers() -> dict[str, str]:
-    """{file name: text} of the headers generated from the port declarations."""
-    return {f"camt_{c}_ports.h": codegen.ports_header(c) for c in ("plant", "controller")}
+def generated_headers(components: tuple[str, ...] = ("plant", "controller")) -> dict[str, str]:
+    """{file name: text} of the headers generated from the port declarations of `components`
+    (a core needs only its own: importing the controller does not import the plant)."""
+    return {f"camt_{c}_ports.h": codegen.ports_header(c) for c in components}
 
 
 def source_files(component: str, files: tuple[str, ...] | None = None) -> list[Path]:
@@ -79,7 +80,7 @@ def library(component: str, files: tuple[str, ...] | None = None) -> Path:
     if component not in SOURCES:
         raise ValueError(f"unknown component {component!r}: expected one of {sorted(SOURCES)}")
     cc = compiler()
-    headers = generated_headers()
+    headers = generated_headers((component,))
     target_dir = BUILD / f"{component}-{_digest(component, headers, cc, files)}"
     lib = target_dir / f"libcamt_{component}.so"
     if lib.exists():
