@@ -1,21 +1,39 @@
-"""Co-simulation cost per communication step, against the floor, in one process run.
+"""Co-simulation cost per communication step, against its floors, in one process run.
 
-* floor: the project's master driving two trivial pythonfmu FMUs with the same ports;
-* co-simulation: the nominal FMUs on the 1→2 upshift scenario, h = 0.1 ms, Gauss–Seidel;
-* monolithic: the same scenario with the in-process components (no FMI);
-* Ecos and libcosim: the same FMUs and scenario under those masters (Jacobi), compared with
-  this project's Jacobi co-simulation (their stepping only, no per-step reads).
+Scenario: the paper's Figure 5 (scenarios/paper_fig5_td200.yaml: 1→2→3→4→3→2→1 at
+200 N·m, 7 s at h = 0.1 ms = 70 000 steps); when the project's FMUs are still pythonfmu
+FMUs, its first PREFIX_S seconds (a full 1→2 upshift), so that `make bench` stays short.
 
-The master's own overhead is the wall time minus the time inside calls into the slaves.
+* co-simulation: the project's FMUs under this project's master, Gauss–Seidel and Jacobi;
+  its real-time factor (simulated time / wall time);
+* C floor: two trivial C FMUs with the same ports (bench/floor_fmu.c: inputs and
+  parameters stored, doStep empty, outputs constant) under the same master and scenario —
+  what the master and the bare FMI calls cost; goal: co-simulation <= 1.5 x floor;
+* pythonfmu floor: two trivial pythonfmu FMUs, the former floor (a second reference);
+* the master of commit 46c2e2d (before the per-step work was cut) on the same C floor,
+  in a child process, for a before/after in the same run;
+* monolithic: the in-process components (no FMI) vs the pure-Python components of commit
+  46c2e2d (recorded: 40 us/step on the issue's machine; measured again here in a child);
+* Ecos and libcosim: the same FMUs and scenario under those masters (Jacobi, stepping
+  only), and the same masters on the C floor (their own per-step cost), on the first
+  EXTERNAL_S seconds (libcosim's thread pool costs milliseconds per step on a loaded
+  two-CPU machine), next to this project's master on the same span.
+
+Repetitions are interleaved (floor, co-simulation, floor, ...) so that a noisy, shared
+machine affects both sides of a ratio alike; figures are medians.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import json
 import math
+import os
 import statistics
 import subprocess
 import sys
+import tarfile
 import tempfile
 from pathlib import Path
 
@@ -24,102 +42,296 @@ from orchestration.runner import ensure_default_fmus, make_slaves
 from orchestration.scenario import REPO, load
 from orchestration.slaves import FmuSlave
 
-SCENARIO = REPO / "scenarios" / "paper_release_200ms.yaml"  # a paper scenario: one 1→2 upshift
-
-
-def _median_run(make, scenario, repetitions=3):
-    totals, overheads = [], []
-    for _ in range(repetitions):
-        plant, controller = make()
-        r = master.run(scenario, plant, controller, timed=True)
-        if r.error is not None:
-            raise r.error
-        totals.append(1e6 * r.wall_s / r.steps_done)
-        overheads.append(1e6 * (r.wall_s - r.time_in_slaves_s) / r.steps_done)
-    return statistics.median(totals), min(totals), max(totals), statistics.median(overheads)
-
+SCENARIO = REPO / "scenarios" / "paper_fig5_td200.yaml"
+PREFIX_S = 1.5  # simulated seconds while the FMUs are pythonfmu FMUs
+BASELINE_COMMIT = "46c2e2d"  # the last pure-Python components and the former master
+BASELINE_MONOLITHIC_US = 40.0  # us/step of 46c2e2d's monolithic backend on the issue's machine
+REPETITIONS = 3
+EXTERNAL_S = 0.5  # simulated seconds under Ecos and libcosim
 
 #: machine-readable figures of the last run(), merged into bench/results.json by bench.run
 SUMMARY: dict = {}
+NOTES: list[str] = []
 
 
-def _external(runner, scenario, repetitions=3):
+def _truncated(scenario, stop_s: float):
+    n = round(stop_s / scenario.step)
+    return dataclasses.replace(scenario, stop_time=n * scenario.step, n_steps=n)
+
+
+def _with_fmus(scenario, plant_fmu: Path, controller_fmu: Path):
+    return dataclasses.replace(
+        scenario,
+        plant=dataclasses.replace(scenario.plant, fmu=plant_fmu, default_fmu=False),
+        controller=dataclasses.replace(scenario.controller, fmu=controller_fmu, default_fmu=False),
+    )
+
+
+def _is_pythonfmu(path: Path) -> bool:
+    from fmpy import read_model_description
+
+    return "pythonfmu" in (read_model_description(str(path)).generationTool or "").lower()
+
+
+def _once(scenario, backend="fmu", timed=False) -> tuple[float, float]:
+    """(us per step, us per step outside the slaves (timed) or NaN) of one run."""
+    if backend == "fmu":
+        plant, controller = make_slaves(scenario, "fmu")
+    else:
+        plant, controller = make_slaves(scenario, "monolithic")
+    r = master.run(scenario, plant, controller, timed=timed)
+    if r.error is not None:
+        raise r.error
+    total = 1e6 * r.wall_s / r.steps_done
+    own = 1e6 * (r.wall_s - r.time_in_slaves_s) / r.steps_done if timed else math.nan
+    return total, own
+
+
+def _stats(samples: list[float]) -> tuple[float, float, float]:
+    return statistics.median(samples), min(samples), max(samples)
+
+
+_BASELINE_SCRIPT = r"""
+import dataclasses, json, os, sys, time
+from pathlib import Path
+from orchestration import master
+from orchestration.runner import make_slaves
+from orchestration.scenario import load
+job = json.loads(sys.argv[1])
+s = load(job["scenario"])
+n = job["steps"]
+s = dataclasses.replace(s, stop_time=n * s.step, n_steps=n)
+out = {}
+for label, coupling, backend, fmus in job["runs"]:
+    sc = dataclasses.replace(s, coupling=coupling)
+    if fmus:
+        sc = dataclasses.replace(
+            sc,
+            plant=dataclasses.replace(sc.plant, fmu=Path(fmus[0]), default_fmu=False),
+            controller=dataclasses.replace(sc.controller, fmu=Path(fmus[1]), default_fmu=False),
+        )
+    samples = []
+    for _ in range(job["repetitions"]):
+        p, c = make_slaves(sc, backend)
+        r = master.run(sc, p, c)
+        if r.error is not None:
+            raise SystemExit(str(r.error))
+        samples.append(1e6 * r.wall_s / r.steps_done)
+    out[label] = samples
+print(json.dumps(out))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+def _baseline_tree(tmp: Path) -> Path | None:
+    """The orchestration and src folders of BASELINE_COMMIT, or None outside a git clone."""
+    proc = subprocess.run(
+        ["git", "-C", str(REPO), "archive", "--format=tar", BASELINE_COMMIT, "orchestration",
+         "src"],
+        capture_output=True,
+    )  # fmt: skip
+    if proc.returncode != 0:
+        return None
+    tree = tmp / "baseline"
+    tree.mkdir()
+    archive = tmp / "baseline.tar"
+    archive.write_bytes(proc.stdout)
+    with tarfile.open(archive) as t:
+        t.extractall(tree, filter="data")
+    return tree
+
+
+def _baseline(tree: Path, steps: int, runs: list, repetitions: int) -> dict[str, list[float]]:
+    job = {"scenario": str(SCENARIO), "steps": steps, "runs": runs, "repetitions": repetitions}
+    env = dict(os.environ, PYTHONPATH=f"{tree}{os.pathsep}{tree / 'src'}")
+    proc = subprocess.run(
+        [sys.executable, "-c", _BASELINE_SCRIPT, json.dumps(job)],
+        capture_output=True, text=True, cwd=tree, env=env,
+    )  # fmt: skip
+    if proc.returncode != 0:
+        raise RuntimeError(proc.stderr.strip()[-400:] or proc.stdout.strip()[-400:])
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _external(runner, scenario, repetitions=REPETITIONS) -> tuple[float, float, float]:
     samples = []
     for _ in range(repetitions):
         r = runner(scenario, record=False)
         samples.append(1e6 * float(r["stepping_s"]) / scenario.n_steps)
-    return statistics.median(samples), min(samples), max(samples), math.nan
+    return _stats(samples)
 
 
 def run() -> list[tuple[str, float, str]]:
     from orchestration import external_masters
 
-    scenario = load(SCENARIO)
-    ensure_default_fmus(scenario, quiet=True)
-    jacobi = dataclasses.replace(scenario, coupling="jacobi")
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp)
-        subprocess.run(
-            [sys.executable, "-m", "bench.floor_fmus", str(out)], check=True, capture_output=True
-        )
-        floor_scenario = dataclasses.replace(scenario, shifts=())
+    from .floor_fmus import build, build_c
 
-        def floor():
-            plant = FmuSlave(out / "FloorPlant.fmu", "plant", {}, {}, "floor plant")
-            ctl = FmuSlave(out / "FloorController.fmu", "controller", {}, {}, "floor controller")
-            return plant, ctl
-
-        f = _median_run(floor, floor_scenario)
-        c = _median_run(lambda: make_slaves(scenario, "fmu"), scenario)
-        cj = _median_run(lambda: make_slaves(jacobi, "fmu"), jacobi)
-        m = _median_run(lambda: make_slaves(scenario, "monolithic"), scenario)
-        e = _external(external_masters.run_ecos, jacobi)
-        lc = _external(external_masters.run_libcosim, jacobi)
-    # breakdown of the co-simulation step: the components' own work is what the monolithic
-    # run spends inside them; the rest of the time inside the slaves is the FMI boundary
-    components = m[0] - m[3]
-    fmi = (c[0] - c[3]) - components
     SUMMARY.clear()
+    NOTES.clear()
+    full = load(SCENARIO)
+    ensure_default_fmus(full, quiet=True)
+    pythonfmu = _is_pythonfmu(full.plant.fmu) or _is_pythonfmu(full.controller.fmu)
+    scenario = _truncated(full, PREFIX_S) if pythonfmu else full
+    if pythonfmu:
+        NOTES.append(
+            f"the project's FMUs are pythonfmu FMUs: co-simulation figures on the first "
+            f"{PREFIX_S:g} s of {SCENARIO.name} ({scenario.n_steps} steps)"
+        )
+    span = f"{SCENARIO.stem}, {scenario.stop_time:g} s"
+    h_us = scenario.step * 1e6
+    jacobi_scenario = dataclasses.replace(scenario, coupling="jacobi")
+    couplings = {"gauss-seidel": scenario, "jacobi": jacobi_scenario}
+    rows: list[tuple[str, float, str]] = []
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        floor_c = build_c(tmp / "floor")
+        floors = {c: _with_fmus(s, floor_c["plant"], floor_c["controller"])
+                  for c, s in couplings.items()}  # fmt: skip
+        samples: dict[str, list[float]] = {}
+        for _ in range(REPETITIONS):  # interleaved: floor, co-simulation, floor, ...
+            for c in couplings:
+                samples.setdefault(f"floor {c}", []).append(_once(floors[c])[0])
+                samples.setdefault(f"cosim {c}", []).append(_once(couplings[c])[0])
+        own = {c: _once(floors[c], timed=True) for c in couplings}
+        own_cosim = {c: _once(couplings[c], timed=True) for c in couplings}
+        f = {c: _stats(samples[f"floor {c}"]) for c in couplings}
+        co = {c: _stats(samples[f"cosim {c}"]) for c in couplings}
+
+        def row(name, x, extra=""):
+            return (name, x[0], f"us/step median (min {x[1]:.2f}, max {x[2]:.2f}){extra}")
+
+        for c in couplings:
+            rows.append(row(f"C floor: 2 trivial C FMUs, same ports ({c}, {span})", f[c]))
+            rows.append(row(f"co-simulation ({c}, {span})", co[c]))
+            rows.append((f"co-simulation / C floor ({c})", co[c][0] / f[c][0], "x (goal <= 1.5)"))
+            rows.append((f"real-time factor, co-simulation ({c})", h_us / co[c][0],
+                         "x real time (goal >= 10)"))  # fmt: skip
+            rows.append((f"  master's own work, C floor ({c})", own[c][1], "us/step (timed run)"))
+            rows.append((f"  master's own work, co-simulation ({c})", own_cosim[c][1],
+                         "us/step (timed run)"))  # fmt: skip
+        # the former master on the same C floor, in a child process (before/after)
+        before: dict[str, list[float]] = {}
+        tree = _baseline_tree(tmp)
+        fmus = [str(floor_c["plant"]), str(floor_c["controller"])]
+        mono_steps = round(PREFIX_S / full.step)
+        if tree is None:
+            NOTES.append(f"commit {BASELINE_COMMIT} not available: no before/after figures")
+        else:
+            try:
+                before = _baseline(
+                    tree, scenario.n_steps,
+                    [(f"floor {c}", c, "fmu", fmus) for c in couplings], REPETITIONS,
+                )  # fmt: skip
+                before.update(_baseline(
+                    tree, mono_steps, [("monolithic", "gauss-seidel", "monolithic", None)], 1,
+                ))  # fmt: skip
+            except Exception as exc:
+                NOTES.append(f"commit {BASELINE_COMMIT} runs failed: {exc}")
+        for c in couplings:
+            if f"floor {c}" in before:
+                b = _stats(before[f"floor {c}"])
+                rows.append(row(f"C floor under the master of {BASELINE_COMMIT} ({c})", b))
+                rows.append((f"master speed-up on the C floor ({c})", b[0] / f[c][0],
+                             f"x ({BASELINE_COMMIT} / now)"))  # fmt: skip
+        # pythonfmu floor (second reference), shorter
+        try:
+            floor_py = build(tmp / "floor_py")
+            short = _truncated(full, 1.0)
+
+            def floor_py_run():  # no parameters: these have only the inputs and outputs
+                plant = FmuSlave(floor_py["plant"], "plant", {}, {}, "floor plant")
+                ctl = FmuSlave(floor_py["controller"], "controller", {}, {}, "floor controller")
+                r = master.run(short, plant, ctl)
+                if r.error is not None:
+                    raise r.error
+                return 1e6 * r.wall_s / r.steps_done
+
+            fp = _stats([floor_py_run() for _ in range(REPETITIONS)])
+            rows.append(row("pythonfmu floor: 2 trivial pythonfmu FMUs (gauss-seidel, 1 s)", fp))
+        except Exception as exc:
+            NOTES.append(f"pythonfmu floor skipped: {exc}")
+            fp = (math.nan,) * 3
+        # monolithic
+        mono_scn = _truncated(full, PREFIX_S)
+        mono = _stats([_once(full, backend="monolithic")[0] for _ in range(REPETITIONS)])
+        mono_prefix = _stats([_once(mono_scn, backend="monolithic")[0]
+                              for _ in range(REPETITIONS)])  # fmt: skip
+        rows.append(row(f"monolithic backend ({SCENARIO.stem}, 7 s)", mono))
+        rows.append(row(f"monolithic backend (first {PREFIX_S:g} s)", mono_prefix))
+        mono_before = before.get("monolithic")
+        if mono_before:
+            rows.append((f"monolithic of {BASELINE_COMMIT}, pure Python (first {PREFIX_S:g} s)",
+                         mono_before[0], "us/step (one run, child process)"))  # fmt: skip
+            rows.append(("monolithic speed-up over pure Python (same span, this run)",
+                         mono_before[0] / mono_prefix[0], "x (goal >= 10)"))  # fmt: skip
+        rows.append((f"monolithic speed-up over {BASELINE_COMMIT}'s recorded 40 us/step",
+                     BASELINE_MONOLITHIC_US / mono[0], "x (issue's machine)"))  # fmt: skip
+        # Ecos and libcosim: the same FMUs, and the C floor, on a short span (libcosim's
+        # step costs milliseconds on a loaded two-CPU machine); camt on the same span
+        ext_real = _truncated(couplings["jacobi"], EXTERNAL_S)
+        ext_floor = _truncated(floors["jacobi"], EXTERNAL_S)
+        camt_ext = (_stats([_once(ext_real)[0] for _ in range(REPETITIONS)]),
+                    _stats([_once(ext_floor)[0] for _ in range(REPETITIONS)]))  # fmt: skip
+        ext_span = f"jacobi, first {EXTERNAL_S:g} s"
+        rows.append(row(f"camt master ({ext_span}, same FMUs)", camt_ext[0]))
+        rows.append(row(f"camt master ({ext_span}, C floor)", camt_ext[1]))
+        ext = {}
+        with contextlib.suppress(ImportError):
+            from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+            log_output_level(CosimLogLevel.ERROR)
+        for name, runner, reps in (("Ecos", external_masters.run_ecos, REPETITIONS),
+                                   ("libcosim", external_masters.run_libcosim, 1)):  # fmt: skip
+            try:
+                ext[name] = (_external(runner, ext_real, reps), _external(runner, ext_floor, reps))
+            except Exception as exc:
+                NOTES.append(f"{name} skipped: {type(exc).__name__}: {exc}")
+        for name, (real, floor) in ext.items():
+            rows.append(row(f"{name} ({ext_span}, same FMUs)", real))
+            rows.append(row(f"{name} ({ext_span}, C floor)", floor))
+            rows.append((f"{name} / camt master (same FMUs)", real[0] / camt_ext[0][0],
+                         "x (goal >= 1)"))  # fmt: skip
+            rows.append((f"{name} / camt master (C floor)", floor[0] / camt_ext[1][0], "x"))
     SUMMARY.update(
+        scenario=SCENARIO.name,
+        simulated_s=scenario.stop_time,
+        steps=scenario.n_steps,
+        fmus="pythonfmu" if pythonfmu else "native",
         us_per_step={
-            "floor": f[0],
-            "cosim": c[0],
-            "cosim_jacobi": cj[0],
-            "ecos": e[0],
-            "libcosim": lc[0],
-            "monolithic": m[0],
+            **{f"cosim_{c}": co[c][0] for c in couplings},
+            **{f"floor_c_{c}": f[c][0] for c in couplings},
+            **{
+                f"floor_c_{c}_master_{BASELINE_COMMIT}": statistics.median(before[f"floor {c}"])
+                for c in couplings
+                if f"floor {c}" in before
+            },
+            "floor_pythonfmu": fp[0],
+            "monolithic": mono[0],
+            "monolithic_prefix": mono_prefix[0],
+            **({f"monolithic_{BASELINE_COMMIT}_prefix": mono_before[0]} if mono_before else {}),
+            f"camt_jacobi_first_{EXTERNAL_S:g}s": camt_ext[0][0],
+            f"camt_jacobi_first_{EXTERNAL_S:g}s_floor_c": camt_ext[1][0],
+            **{name.lower(): real[0] for name, (real, _) in ext.items()},
+            **{f"{name.lower()}_floor_c": floor[0] for name, (_, floor) in ext.items()},
         },
-        breakdown_us={
-            "components (plant + controller)": components,
-            "fmi_boundary": fmi,
-            "master": c[3],
+        master_own_us={
+            **{f"floor_c_{c}": own[c][1] for c in couplings},
+            **{f"cosim_{c}": own_cosim[c][1] for c in couplings},
         },
         ratios={
-            "cosim/floor": c[0] / f[0],
-            "cosim/monolithic": c[0] / m[0],
-            "ecos/cosim_jacobi": e[0] / cj[0],
-            "libcosim/cosim_jacobi": lc[0] / cj[0],
+            **{f"cosim/floor_c {c}": co[c][0] / f[c][0] for c in couplings},
+            **{
+                f"{name.lower()}/cosim_jacobi": real[0] / co["jacobi"][0]
+                for name, (real, _) in ext.items()
+            },
         },
-        scenario=str(SCENARIO.name),
+        real_time_factor={c: h_us / co[c][0] for c in couplings},
+        baseline={
+            "commit": BASELINE_COMMIT,
+            "monolithic_us_per_step_recorded": BASELINE_MONOLITHIC_US,
+            "note": "46c2e2d's pure-Python monolithic backend: 40 us/step on the issue's "
+            "machine (paper scenario, h = 0.1 ms)",
+        },
     )
-
-    def row(name, x):
-        return (name, x[0], f"us/step median (min {x[1]:.1f}, max {x[2]:.1f})")
-
-    return [
-        row("floor (2 trivial FMUs, same ports)", f),
-        row("co-simulation (h=0.1 ms, gauss-seidel)", c),
-        row("co-simulation (h=0.1 ms, jacobi)", cj),
-        row("monolithic reference", m),
-        row("Ecos (ecospy, jacobi, same FMUs)", e),
-        row("libcosim (libcosimpy, jacobi, same FMUs)", lc),
-        ("  breakdown: plant + controller work", components, "us/step"),
-        ("  breakdown: FMI boundary (pythonfmu + ctypes)", fmi, "us/step"),
-        ("  breakdown: master overhead", c[3], "us/step median (goal <= 10)"),
-        ("master overhead, floor", f[3], "us/step median"),
-        ("co-simulation / floor", c[0] / f[0], "x (goal <= 2.5)"),
-        ("co-simulation / monolithic", c[0] / m[0], "x"),
-        ("Ecos / co-simulation (jacobi)", e[0] / cj[0], "x (goal >= 3)"),
-        ("libcosim / co-simulation (jacobi)", lc[0] / cj[0], "x (goal >= 3)"),
-        ("real-time factor, co-simulation", scenario.step * 1e6 / c[0], "x real time"),
-    ]
+    return rows
