@@ -102,8 +102,8 @@ def library_path() -> Path:
     return build.library("plant")
 
 
-def _load():
-    lib = ctypes.CDLL(str(library_path()))
+def _load(path: Path):
+    lib = ctypes.CDLL(str(path))
     vp, dp, cp = ctypes.c_void_p, ctypes.POINTER(_double), ctypes.c_char_p
     size_t = ctypes.c_size_t
     lib.camt_plant_sizeof.restype = size_t
@@ -136,7 +136,13 @@ def _load():
     return lib
 
 
-LIB = _load()
+PATH = library_path()
+LIB = _load(PATH)
+#: camt_plant_step_call without releasing the GIL (a ~1 µs call: releasing and re-taking it
+#: would cost more than the call; an event step holds it for a few ms)
+STEP_CALL = ctypes.PyDLL(str(PATH)).camt_plant_step_call
+STEP_CALL.restype = _int
+STEP_CALL.argtypes = None
 _offsets = (ctypes.c_size_t * 7)()
 LIB.camt_plant_offsets(_offsets, 7)
 (OFFSET_STATE, OFFSET_OUTPUTS, OFFSET_N_EVENTS, OFFSET_EVENTS, OFFSET_MESSAGE, OFFSET_CALL,

@@ -99,7 +99,7 @@ _pack_call = struct.Struct(_native.CALL_FORMAT).pack_into
 _pack_time = struct.Struct("=2d").pack_into
 _unpack_outputs = struct.Struct(_native.PACKED_FORMAT).unpack_from
 _CALL, _PACKED = _native.OFFSET_CALL, _native.OFFSET_PACKED
-_STEP = _native.LIB.camt_plant_step_call
+_STEP = _native.STEP_CALL
 
 
 class Plant:
