@@ -111,6 +111,7 @@ class PythonPlant(_InProcess):
         self._values_at_start = values
         self._params = plant_parameters(values)
         self._plant: Plant | None = None
+        self._step_array = None
         self._setup_buffers()
 
     def initialize(self, start: float, stop: float, inputs: list) -> None:
@@ -120,13 +121,14 @@ class PythonPlant(_InProcess):
             float(v["initial_motor_torque"]), road_grade=float(v["initial_road_grade"]),
         )  # fmt: skip
         self._plant = Plant(self._params, init, start_time=start)
+        self._step_array = getattr(self._plant, "step_array", None)
         self.outputs[:] = self._plant.outputs[1:]
 
     def _call_component(self, t: float, h: float):
-        plant = self._plant
-        if hasattr(plant, "step_array"):
-            return plant.step_array(t, h, self.inputs)
-        return plant.step(t, h, PlantInputs(*self._values()))[1:]
+        step_array = self._step_array
+        if step_array is not None:  # a list: unpacked faster than an array's numpy scalars
+            return step_array(t, h, self.inputs.tolist())
+        return self._plant.step(t, h, PlantInputs(*self._values()))[1:]
 
     def terminate(self) -> None:
         pass
@@ -145,6 +147,7 @@ class PythonController(_InProcess):
     def __init__(self, parameters: dict) -> None:
         self._params = controller_parameters(parameters)
         self._ctl = ShiftController(self._params)
+        self._step_array = getattr(self._ctl, "step_array", None)
         self._setup_buffers()
 
     def initialize(self, start: float, stop: float, inputs: list | None) -> None:
@@ -154,10 +157,10 @@ class PythonController(_InProcess):
         self.outputs[:] = initial_outputs(self._params, ControllerInputs(*self._values()))
 
     def _call_component(self, t: float, h: float):
-        ctl = self._ctl
-        if hasattr(ctl, "step_array"):
-            return ctl.step_array(t + h, h, self.inputs)
-        return ctl.step(t + h, h, ControllerInputs(*self._values()))
+        step_array = self._step_array
+        if step_array is not None:
+            return step_array(t + h, h, self.inputs)
+        return self._ctl.step(t + h, h, ControllerInputs(*self._values()))
 
     def terminate(self) -> None:
         pass
