@@ -137,7 +137,6 @@ class Plant:
         if status != _native.OK:
             raise PlantInputError(core.error())
         self._model = core.model
-
         self._state = core.state
         self.events: list[PlantEvent] = []
         self._outputs: PlantOutputs | None = None
