@@ -13,15 +13,18 @@ value references, outputs and fixed parameters, bad h and t, bad setupExperiment
 arguments, foreign and corrupt FMU states). After every call that can change a value the
 driver reads back every variable, so each check below runs on every such call:
 
-* the status is the predicted one (OK, or Discard for a doStep), never Fatal, no crash;
-* a legal call logs no Error; any other logs an Error naming the fmi2 function (and, for a
-  refused call, the state it was refused in);
+* the status is the predicted one (OK or Warning for a legal call, Discard for a rejected
+  step, Error for a refused call or a failed initialization), never Fatal, no crash;
+* a legal call with fmi2OK logs no message of status Warning or worse; any other call logs
+  a message naming the fmi2 function with the status it returns, and none of another status
+  (a refused call's message also names the state it was refused in);
 * values: inputs and parameters read back as set, a refused set changed nothing, outputs
   are finite and within their declared range, unchanged between steps, and equal bit for
   bit whenever the same lineage (experiment, parameters, inputs, steps) is replayed — after
   fmi2SetFMUstate, after fmi2Reset, or from a deserialized state;
 * fmi2GetRealStatus(fmi2LastSuccessfulTime) after a doStep in stepComplete is t + h
-  (accepted) or t (rejected).
+  (accepted) or, for a rejected step, where the last accepted step ended (the start time
+  before any): "the end time of the last successfully completed communication step".
 
 The numbers of sequences, calls and outcomes are written to CAMT_FMI_SEQ_STATS (JSON).
 """
@@ -43,9 +46,11 @@ from fmi_sequences_model import (
     INITIALIZATION_MODE,
     INSTANTIATED,
     KINDS,
+    OK,
     READABLE,
     STEP_COMPLETE,
     TERMINATED,
+    WARNING,
     Core,
     Expect,
     InputContract,
@@ -90,20 +95,27 @@ def _controller_accepts(v, x) -> bool:
     return _finite(x)
 
 
-def _controller_time_ok(last, t: float, h: float) -> bool:
+def _controller_time_ok(step_size, t: float, h: float) -> bool:
     """ShiftController.fmu runs at one communication step size (it declares
-    canHandleVariableCommunicationStepSize = false): after an accepted step, a doStep whose h
-    differs from that step's by more than 1e-9 relative is rejected."""
-    if last is None:
-        return True
-    _t_prev, h_prev = last
-    return abs(h - h_prev) <= 1e-9 * h_prev
+    canHandleVariableCommunicationStepSize = false): after the first accepted step of a run,
+    a doStep whose h differs from that step's by more than 1e-9 relative is rejected."""
+    return step_size is None or abs(h - step_size) <= 1e-9 * step_size
+
+
+def _controller_warns(values: dict, step_size, h: float) -> bool:
+    """ShiftController.fmu's SampleRateWarning (its modelDescription: max_omega_c_h is the
+    "largest ω_c·h stepped without a SampleRateWarning"): the step that sets the run's
+    sample period h (the first accepted one) warns when omega_c·h > max_omega_c_h."""
+    return step_size is None and values["omega_c"] * h > values["max_omega_c_h"]
 
 
 CONTRACTS = {
     "CamtPlant": InputContract(_plant_accepts, init_reads_inputs=False),
     "ShiftController": InputContract(
-        _controller_accepts, init_reads_inputs=True, time_ok=_controller_time_ok
+        _controller_accepts,
+        init_reads_inputs=True,
+        time_ok=_controller_time_ok,
+        warns=_controller_warns,
     ),
 }
 
@@ -209,8 +221,7 @@ def _write_stats():
 @dataclass
 class Slot:
     handle: object
-    saved: Core | None  # None: a state the FMU must refuse
-    why: str = ""
+    saved: Core  # the model's state when the FMU state was saved
 
 
 class Run:
@@ -234,14 +245,21 @@ class Run:
         what = f"{fmi_name}: {expect.kind} expected ({expect.why or 'legal'}), got"
         assert result.status != "Fatal", f"{what} Fatal; log: {result.logs}"
         assert result.status == expect.status, f"{what} status {result.status}; {result.logs}"
-        errors = result.errors
-        if not expect.logs_error:
-            assert not errors, f"{what} Error messages: {errors}"
+        if expect.status == WARNING:
+            self.stats["outcome ok with Warning"] += 1
+        level = expect.log_status
+        if level is None:
+            assert not result.problems, f"{what} messages: {result.problems}"
             return
-        assert any(fmi_name in m for m in errors), f"{what} no Error naming it: {result.logs}"
+        logged = result.messages(level)
+        other = [(s, m) for s, m in result.problems if s != level]
+        assert not other, f"{what} messages of another status than {level}: {other}"
+        assert any(fmi_name in m for m in logged), (
+            f"{what} no message of status {level} naming it: {result.logs}"
+        )
         if expect.kind == "refused":
             needle = f"refused in state {expect.state_before}"
-            assert any(needle in m for m in errors), f"{what} not '{needle}': {errors}"
+            assert any(needle in m for m in logged), f"{what} not '{needle}': {logged}"
 
     def read_back(self) -> None:
         """Every variable of every type, where a get is legal: values and outputs checked."""
@@ -261,6 +279,8 @@ class Run:
         assert problem is None, problem
 
     def _compare(self, kind, vrs, expected, got) -> None:
+        if got is None:  # a refused get: fmpy raises on fmi2Error and returns no values
+            return
         for vr, want, have in zip(vrs, expected, got, strict=True):
             if want is None:
                 continue
@@ -291,13 +311,16 @@ class Run:
             self.read_back()
 
     def step(self, t, h) -> None:
+        reached = self.model.core.time  # where the last accepted step ended
         expect = self.model.do_step(t, h)
         self.check("fmi2DoStep", expect, self.inst.call("doStep", t, h))
         if expect.state_before == STEP_COMPLETE:
+            # §4.2.3: "the end time of the last successfully completed communication step"
             last = self.inst.last_successful_time()
-            want = t + h if expect.kind == "ok" else t
-            same = (math.isnan(want) and math.isnan(last)) or last == want
-            assert same, f"lastSuccessfulTime {last!r} after {expect.kind} doStep, want {want!r}"
+            want = t + h if expect.kind == "ok" else reached
+            assert last == want, (
+                f"lastSuccessfulTime {last!r} after {expect.kind} doStep, want {want!r}"
+            )
             self.stats["steps accepted" if expect.kind == "ok" else "steps rejected"] += 1
         if expect.kind == "ok":
             self.read_back()
@@ -328,13 +351,13 @@ class Run:
             self.free(0)
         saved = self.model.snapshot()
         result = self.inst.call("getFMUstate")
-        self.check("fmi2GetFMUstate", Expect("ok", "OK"), result)
+        self.check("fmi2GetFMUstate", Expect("ok", OK), result)
         self.slots.append(Slot(result.value, saved))
         self.stats["states saved"] += 1
 
     def restore(self, k: int) -> None:
         slot = self.slots[k]
-        expect = self.model.restore(slot.saved, slot.why)
+        expect = self.model.restore(slot.saved)
         self.check("fmi2SetFMUstate", expect, self.inst.call("setFMUstate", slot.handle))
         if expect.kind == "ok":
             self.stats["states restored"] += 1
@@ -348,21 +371,25 @@ class Run:
     def free(self, k: int) -> None:
         slot = self.slots.pop(k)
         self.check(
-            "fmi2FreeFMUstate", Expect("ok", "OK"), self.inst.call("freeFMUstate", slot.handle)
+            "fmi2FreeFMUstate", Expect("ok", OK), self.inst.call("freeFMUstate", slot.handle)
         )
 
     def serialize(self, k: int) -> None:
         slot = self.slots[k]
         result = self.inst.call("serializeFMUstate", slot.handle)
-        self.check("fmi2SerializeFMUstate", Expect("ok", "OK"), result)
+        self.check("fmi2SerializeFMUstate", Expect("ok", OK), result)
         self.blobs = [*self.blobs[-3:], (bytes(result.value), slot.saved)]
 
     def deserialize(self, blob: bytes, saved: Core | None, why: str = "") -> None:
+        """`saved` None: a blob that is no serialized state of this FMU (refused here)."""
         if len(self.slots) >= MAX_STATES:
             self.free(0)
+        expect = self.model.deserialize(saved is not None, why)
         result = self.inst.call("deSerializeFMUstate", blob)
-        self.check("fmi2DeSerializeFMUstate", Expect("ok", "OK"), result)
-        self.slots.append(Slot(result.value, saved, why))
+        self.check("fmi2DeSerializeFMUstate", expect, result)
+        if expect.kind == "ok":
+            self.slots.append(Slot(result.value, saved))
+            self.stats["states deserialized"] += 1
 
     def close(self) -> None:
         self.inst.close([s.handle for s in self.slots])

@@ -1,27 +1,97 @@
 """The reference model of the call-sequence tests: what an FMI 2.0 co-simulation slave must
-do with each call, from the standard and the modelDescription alone.
+do with each call, from the standard (FMI 2.0.4: §2.1.3 the statuses, §2.1.6 setup and
+initialization, §4.2.2-4.2.3 fmi2DoStep and its status, §4.2.4 the co-simulation state
+machine) and the modelDescription alone.
 
-It is written independently of fmus/slave_support.py (which enforces the same rules inside
-the FMUs), so that a test compares two readings of FMI 2.0.4 §4.2.4 rather than an
-implementation with itself. Per call it predicts
+It is written independently of the FMUs' code (fmus/native/fmi2_functions.c enforces the
+same rules inside the FMUs), so that a test compares two readings of the standard rather
+than an implementation with itself. Per call it predicts
 
-* ``ok``: a legal call — status OK, no Error message, the values below;
-* ``refused``: an illegal call — no effect, an Error message naming the fmi2 function and the
-  state, the instance in the error state. pythonfmu 0.7.0 gives a Python slave no way to
-  return fmi2Error (see the test module), so the status is OK, and Discard for fmi2DoStep;
-* ``rejected``: a doStep in stepComplete whose arguments or inputs are bad — Discard, an Error
-  message, nothing computed, the instance still in stepComplete (the project's documented
-  retry contract: lastSuccessfulTime = t);
+* ``ok``: a legal call — fmi2OK, or fmi2Warning for a step the component warns about (see
+  below); no message of status Warning or worse but that warning; the values below;
+* ``refused``: an illegal call — fmi2Error, no effect, a message of status Error naming the
+  fmi2 function and the state, the instance in the error state;
+* ``rejected``: a doStep in stepComplete whose arguments or inputs the component cannot take
+  — fmi2Discard, a message of status Discard naming fmi2DoStep, nothing computed, the
+  instance still in stepComplete (the project's documented retry contract);
 * ``failed``: fmi2ExitInitializationMode whose component cannot be built from the values set
-  (Error message, error state).
+  — fmi2Error, a message of status Error naming it, the error state.
+
+Every message is logged with the status the call returns.
+
+The rules, and what in the standard each one rests on:
+
+* Which call is legal in which state: the table of §4.2.4, for the states these FMUs can be
+  in (fmi2DoStep never returns fmi2Pending: no stepInProgress, no stepCanceled; for
+  stepFailed see the rejected steps below)::
+
+    setupExperiment, enterInitializationMode   instantiated
+    exitInitializationMode                     initializationMode
+    doStep, terminate                          stepComplete
+    get{Real,Integer,Boolean,String}           initializationMode, stepComplete,
+                                               terminated, error
+    set{Real,Integer,Boolean,String}           instantiated, initializationMode: inputs and
+                                               variables with initial exact/approx;
+                                               stepComplete: inputs, tunable parameters
+    reset; get/set/free/serialize/deSerialize  every state (the states of fmi2FreeInstance)
+    FMUstate
+
+* An illegal call — a function outside its states, an unknown or wrong-type value
+  reference, a variable not settable in the state — returns fmi2Error, and the instance is
+  then in the error state. The standard does not say how an FMU must answer a call the
+  state machine does not allow (it is the master's error); of the statuses of §2.1.3 only
+  fmi2Error fits: fmi2Discard is defined for co-simulation only for fmi2Set*, fmi2DoStep
+  and fmi2Get*Status (and says "could not do it", not "must not be called"), and OK or
+  Warning would report a success. That choice (an error rather than undefined behaviour)
+  is the model's and the FMUs'.
+* The error state: §2.1.3, fmi2Error: "The simulation cannot be continued with this FMU
+  instance. If one of the functions returns fmi2Error, it can be tried to restart the
+  simulation from a formerly stored FMU state by calling fmi2SetFMUstate ... If not, the
+  simulation cannot be continued and fmi2FreeInstance or fmi2Reset must be called
+  afterwards." So in the error state only what the table of §4.2.4 lists for it is legal:
+  get (the values can be inquired), reset, and the FMU-state functions (a state got there
+  restores the error state); a set, doStep, terminate, setupExperiment or initialization
+  call there is refused again (fmi2Error, still the error state).
+* fmi2EnterInitializationMode without a prior fmi2SetupExperiment is refused: §2.1.6,
+  fmi2SetupExperiment "must be called after fmi2Instantiate and before
+  fmi2EnterInitializationMode is called". It may be repeated in instantiated (the table
+  allows it there; the last call counts).
+* fmi2SetupExperiment with a startTime that is not finite, a stopTime (when defined) not
+  finite or before startTime, or a tolerance (when defined) not finite and > 0 describes no
+  experiment: refused (fmi2Discard is not defined for the function).
+* fmi2ExitInitializationMode that cannot build the component from the values set: fmi2Error
+  (§2.1.3: "the FMU encountered an error"), the error state.
+* fmi2DoStep in stepComplete with an h that is not finite and > 0, a t that is not the
+  point the last accepted step reached (within TIME_TOLERANCE), a step past the stopTime
+  given to setupExperiment, an input value the component's documented input contract
+  rejects, or, for a component that declares canHandleVariableCommunicationStepSize =
+  false, an h other than the run's: fmi2Discard, which §2.1.3 allows for fmi2DoStep, and
+  fmi2GetRealStatus(fmi2LastSuccessfulTime) — "the end time of the last successfully
+  completed communication step" (§4.2.3) — is where the last accepted step ended: nothing
+  was computed. For a bad h or t (the master's error) fmi2Error would fit the standard as
+  well; Discard with nothing computed is the FMUs' documented choice. After a Discard the
+  table of §4.2.4 has the slave in stepFailed, where the master may inquire the status,
+  terminate, reset or restore an FMU state; the FMUs document more (the retry contract):
+  as nothing was computed the instance stays in stepComplete, and the master may also set
+  inputs and call doStep again. A master that keeps to §4.2.4 sees no difference.
+* fmi2Warning (§2.1.3: "things are not quite right, but the computation can continue") for
+  an accepted step the component warns about, with the warning logged at status Warning:
+  ShiftController.fmu's sample-rate warning, documented in its modelDescription
+  (max_omega_c_h: "largest ω_c·h stepped without a SampleRateWarning"): the step that sets
+  the run's sample period warns when omega_c·h > max_omega_c_h (InputContract.warns).
+* fmi2DeSerializeFMUstate of bytes that are no serialized state of this FMU (another FMU's,
+  or garbage) returns fmi2Error: the FMU cannot construct the state it is asked for, and
+  that call is the earliest point to say so. fmi2SetFMUstate with an FMU state of another
+  FMU returns fmi2Error. A state restored restores the FMI state it was saved in.
 
 Values: a get returns what was last set (or the start value) for inputs and parameters; the
 outputs change only in initializationMode (where they are calculated from the values set so
 far, FMI 2.0 InitialUnknowns: a set there makes them unknown until read again),
 exitInitializationMode, an accepted doStep, setFMUstate and reset (no direct feedthrough, as
-declared), are finite, and depend only on the experiment, the
-parameters, the inputs and the step sequence (`lineage`): a state restored and stepped again
-with the same inputs must give the same outputs, bit for bit.
+declared), are finite, and depend only on the experiment, the parameters, the inputs and the
+step sequence (`lineage`): a state restored and stepped again with the same inputs must give
+the same outputs, bit for bit. A refused get returns no values (fmpy raises on fmi2Error),
+so what it writes is not predicted.
 """
 
 from __future__ import annotations
@@ -41,10 +111,12 @@ READABLE = frozenset((INITIALIZATION_MODE, STEP_COMPLETE, TERMINATED, ERROR))
 SETTABLE = frozenset((INSTANTIATED, INITIALIZATION_MODE, STEP_COMPLETE))
 KINDS = ("Real", "Integer", "Boolean", "String")
 #: the slack the FMUs allow on t for round-off in a running sum of h, relative to max(1, |t|)
-#: (fmus/slave_support.py TIME_TOLERANCE; a test pins the two together)
+#: (the FMUs' TIME_TOLERANCE; a test pins the two together)
 TIME_TOLERANCE = 1e-9
-#: what a refused get returns for a value reference it cannot read
-FILL = {"Real": math.nan, "Integer": 0, "Boolean": 0, "String": b""}
+#: the statuses a call returns (fmi2Status), and the status of the message it logs
+OK, WARNING, DISCARD, ERROR_STATUS = "OK", "Warning", "Discard", "Error"
+#: fmi2Status codes of the logger's status argument
+LOG_STATUS = {OK: 0, WARNING: 1, DISCARD: 2, ERROR_STATUS: 3}
 
 
 @dataclass(frozen=True)
@@ -124,21 +196,27 @@ class InputContract:
 
     accepts: Callable[[Variable, object], bool]
     init_reads_inputs: bool
-    #: (last accepted (t, h) or None, t, h) → whether the component takes a step at that
-    #: time (beyond the FMI rules that every step must continue from the last point)
-    time_ok: Callable[[tuple | None, float, float], bool] = lambda last, t, h: True
+    #: (the run's step size: h of the first accepted step since initialization, or None;
+    #: t, h) → whether the component takes a step at that time (beyond the FMI rules that
+    #: every step must continue from the last point)
+    time_ok: Callable[[float | None, float, float], bool] = lambda step_size, t, h: True
+    #: (the values of the inputs and parameters by name, the run's step size before this
+    #: step, h) → whether the component warns about this (accepted) step: fmi2Warning
+    warns: Callable[[dict, float | None, float], bool] = lambda values, step_size, h: False
 
 
 @dataclass(frozen=True)
 class Expect:
     kind: str  # "ok" | "refused" | "rejected" | "failed"
-    status: str  # "OK" | "Discard"
+    status: str  # OK | WARNING (ok); DISCARD (rejected); ERROR_STATUS (refused, failed)
     why: str = ""
     state_before: str = ""
 
     @property
-    def logs_error(self) -> bool:
-        return self.kind != "ok"
+    def log_status(self) -> int | None:
+        """The status of the message the call must log (naming its fmi2 function), or None
+        for a call that logs nothing of status Warning or worse."""
+        return None if self.status == OK else LOG_STATUS[self.status]
 
 
 @dataclass
@@ -153,7 +231,7 @@ class Core:
     values: dict = field(default_factory=dict)  # inputs and parameters: vr → value
     outputs: dict | None = None  # vr → value of every output, when known
     lineage: tuple | None = None  # what the outputs are a function of
-    last_step: tuple | None = None  # (t, h) of the last accepted doStep since initialization
+    step_size: float | None = None  # h of the first accepted doStep since initialization
 
 
 def _key(value) -> str:
@@ -177,13 +255,16 @@ class Model:
         return Core(values=values)
 
     # ------------------------------------------------------------------ predictions
-    def _refuse(self, why: str, status: str = "OK") -> Expect:
+    def _refuse(self, why: str) -> Expect:
         before = self.core.state
         self.core.state = ERROR
-        return Expect("refused", status, why, before)
+        return Expect("refused", ERROR_STATUS, why, before)
 
-    def _ok(self) -> Expect:
-        return Expect("ok", "OK", "", self.core.state)
+    def _ok(self, status: str = OK) -> Expect:
+        return Expect("ok", status, "", self.core.state)
+
+    def _reject(self, why: str) -> Expect:
+        return Expect("rejected", DISCARD, why, self.core.state)
 
     def setup_experiment(self, tolerance, start, stop) -> Expect:
         c = self.core
@@ -216,36 +297,38 @@ class Model:
         before = c.state
         if self.contract.init_reads_inputs and not self._inputs_accepted():
             c.state = ERROR
-            return Expect("failed", "OK", "the initial outputs need valid inputs", before)
-        c.state, c.time, c.outputs, c.last_step = STEP_COMPLETE, c.start, None, None
+            return Expect("failed", ERROR_STATUS, "the initial outputs need valid inputs", before)
+        c.state, c.time, c.outputs, c.step_size = STEP_COMPLETE, c.start, None, None
         c.lineage = (
             "init",
             _key(c.start),
             tuple(sorted((vr, _key(x)) for vr, x in c.values.items())),
         )
-        return Expect("ok", "OK", "", before)
+        return Expect("ok", OK, "", before)
 
     def do_step(self, t: float, h: float) -> Expect:
         c = self.core
         if c.state != STEP_COMPLETE:
-            return self._refuse("doStep only in stepComplete", status="Discard")
-        before = c.state
+            return self._refuse("doStep only in stepComplete")
         if not (math.isfinite(h) and h > 0):
-            return Expect("rejected", "Discard", "h not finite and > 0", before)
+            return self._reject("h not finite and > 0")
         if not math.isfinite(t):
-            return Expect("rejected", "Discard", "t not finite", before)
+            return self._reject("t not finite")
         if abs(t - c.time) > TIME_TOLERANCE * max(1.0, abs(c.time)):
-            return Expect("rejected", "Discard", "t is not the last communication point", before)
+            return self._reject("t is not the last communication point")
         if c.stop is not None and t + h > c.stop + TIME_TOLERANCE * max(1.0, abs(c.stop)):
-            return Expect("rejected", "Discard", "past the stop time", before)
+            return self._reject("past the stop time")
         if not self._inputs_accepted():
-            return Expect("rejected", "Discard", "an input value is not accepted", before)
-        if not self.contract.time_ok(c.last_step, t, h):
-            return Expect("rejected", "Discard", "the component refuses a step at t", before)
+            return self._reject("an input value is not accepted")
+        if not self.contract.time_ok(c.step_size, t, h):
+            return self._reject("the component refuses a step at t")
+        named = {v.name: c.values[v.vr] for v in self.fmu.variables if v.vr in c.values}
+        expect = self._ok(WARNING if self.contract.warns(named, c.step_size, h) else OK)
         step = (_key(t), _key(h), tuple(_key(c.values[v.vr]) for v in self.inputs))
-        c.time, c.outputs, c.last_step = t + h, None, (t, h)
+        c.time, c.outputs = t + h, None
+        c.step_size = h if c.step_size is None else c.step_size
         c.lineage = None if c.lineage is None else (*c.lineage, step)
-        return Expect("ok", "OK", "", before)
+        return expect
 
     def terminate(self) -> Expect:
         c = self.core
@@ -265,12 +348,13 @@ class Model:
         return self._ok()
 
     def expected_values(self, kind: str, vrs) -> list:
-        """What a get returns (None: not predicted, an output not read since it changed)."""
+        """What a get returns (None: not predicted — an output not read since it changed, or
+        a value reference the get is refused for)."""
         out = []
         for vr in vrs:
             v = self.fmu.var(vr)
             if v is None or v.type != kind:
-                out.append(FILL[kind])
+                out.append(None)
             elif v.causality == "output":
                 known = self.core.outputs
                 out.append(None if known is None else known.get(vr))
@@ -304,12 +388,19 @@ class Model:
         return copy.deepcopy(self.core)
 
     def restore(self, saved: Core | None, why: str = "") -> Expect:
-        """setFMUstate: `saved` None for a state the FMU must refuse (foreign, corrupt)."""
+        """setFMUstate: `saved` None for a state the FMU must refuse (another FMU's)."""
         if saved is None:
             return self._refuse(why or "not a state of this FMU")
         expect = self._ok()
         self.core = copy.deepcopy(saved)
         return expect
+
+    def deserialize(self, readable: bool, why: str = "") -> Expect:
+        """deSerializeFMUstate: `readable` False for a blob that is no serialized state of
+        this FMU (another FMU's, or bytes that are no state): refused there."""
+        if not readable:
+            return self._refuse(why or "not a serialized state of this FMU")
+        return self._ok()
 
     # ------------------------------------------------------------------ outputs
     def outputs_read(self, values: dict) -> str | None:

@@ -1,22 +1,13 @@
 """FMI call-sequence properties (issue 10, item 3): hypothesis draws random legal and illegal
 sequences of FMI calls against CamtPlant.fmu and ShiftController.fmu through fmpy; a
-reference model of the FMI 2.0 co-simulation state machine (fmi_sequences_model.py, written
-from the standard and the modelDescription, not from the FMUs' code) predicts every outcome
-and fmi_sequences_cases.py checks it (status, log, values; see there).
+reference model of the FMI 2.0.4 co-simulation state machine (fmi_sequences_model.py,
+written from the standard and the modelDescription, not from the FMUs' code) predicts every
+outcome and fmi_sequences_cases.py checks it (status, log, values; see there).
 
-How pythonfmu 0.7.0 routes the calls (its C++ wrapper, read and probed through fmpy): every
-fmi2 function except those listed as out of scope below calls one Python method of the
-slave, with no state or argument check of its own. A Python method can end in only three
-ways: return (fmi2OK), return False from do_step (fmi2Discard), or raise (fmi2Fatal — and
-the wrapper then releases the instance's Python objects without forgetting them: a later
-call on the instance, fmi2FreeInstance included, works on freed memory). **There is no way to
-return fmi2Error from Python**, and raising is not acceptable. Before this work an
-out-of-order call mostly succeeded silently (setupExperiment or a fixed parameter after
-initialization, doStep after terminate, exitInitializationMode without enter) and a get of
-an unknown or wrong-type value reference was fmi2Fatal.
-
-The rules the FMUs now enforce (fmus/slave_support.py), for the states a pythonfmu slave can
-be in (doStep never returns Pending or a partial step: no stepInProgress, no stepFailed):
+Both FMUs are native C FMUs (fmus/native/fmi2_functions.c: the FMI 2.0 functions written
+once over the C cores), so every status the standard defines can be returned and is
+checked as the model predicts it (the model's docstring gives each rule with the standard's
+text behind it):
 
 =========================== =========================================================
 call                        legal in
@@ -25,55 +16,43 @@ setupExperiment             instantiated; startTime finite, stopTime finite and 
                             startTime, tolerance finite and > 0 (each when given)
 enterInitializationMode     instantiated, after setupExperiment
 exitInitializationMode      initializationMode (the component is built: a failure to
-                            build it from the values set is an Error, error state)
+                            build it from the values set is fmi2Error, error state)
 doStep(t, h)                stepComplete; h finite and > 0, t the last communication
-                            point, t + h not past stopTime, inputs accepted — else the
-                            step is *rejected*: Discard, nothing computed, still
-                            stepComplete, the master may retry
+                            point, t + h not past stopTime, inputs accepted, for the
+                            controller the run's h — else the step is *rejected*:
+                            fmi2Discard, nothing computed, still stepComplete, the
+                            master may retry; fmi2Warning for an accepted controller
+                            step with omega_c·h > max_omega_c_h
 terminate                   stepComplete
 get{Real,Integer,...}       initializationMode, stepComplete, terminated, error; every
                             value reference a variable of that type
 set{Real,Integer,...}       instantiated, initializationMode: inputs and parameters;
                             stepComplete: inputs and tunable parameters only (outputs
                             never; a fixed parameter only before exitInitialization)
-get/set/serialize/          every state; setFMUstate only with a state of this FMU (not
-deSerializeFMUstate         another FMU's, not a corrupt blob); it restores the FMI state
-                            the state was saved in — the way out of the error state that
-                            the standard names, next to reset
+reset, get/set/free/        every state; deSerializeFMUstate only with a serialized
+serialize/deSerialize       state of this FMU (not another FMU's, not a corrupt blob),
+FMUstate                    setFMUstate only with a state of this FMU; a state restores
+                            the FMI state it was saved in — the way out of the error
+                            state the standard names, next to reset
 =========================== =========================================================
 
-An illegal call is *refused*: no effect (a set is all or nothing), an Error message naming
-the fmi2 function, the state and the reason, and the instance goes to the error state as
-after fmi2Error. Its status is fmi2OK — fmi2Discard for doStep — since Python has no Error
-to give; in the error state every doStep is refused with Discard, so a master that does not
-read the log stops at its next step. That decision is what the tests check: never Fatal,
-never a crash, never a silent success (always the Error message and the error state).
+An illegal call is *refused*: fmi2Error, no effect (a set is all or nothing), a message of
+status Error naming the fmi2 function, the state and the reason, and the instance in the
+error state (where only get, reset and the FMU-state functions are legal). The tests check
+that: never Fatal, never a crash, never a silent success; every message is logged with the
+status the call returns.
 
-Out of scope — answered in C by pythonfmu, the Python slave never sees them, so they cannot
-be checked or enforced from Python:
+Not drawn here (checked by tests/fmus): fmi2Instantiate's checks (GUID, fmuType),
+fmi2FreeInstance, fmi2SetDebugLogging, fmi2CancelStep, fmi2GetStatus and the other status
+inquiries but lastSuccessfulTime (read after every doStep), the derivative functions, NULL
+pointers and a state freed twice (fmpy never passes them).
 
-* fmi2Instantiate's checks (GUID, fmuType, resource location), fmi2FreeInstance;
-* fmi2FreeFMUstate: a decref in C; a state freed twice, or passed to fmi2SetFMUstate or
-  fmi2SerializeFMUstate after it was freed, is a use-after-free in C (never drawn here);
-* fmi2Reset: always answered by a new Python instance, in any state (it is legal in every
-  state the slave can be in, so nothing is lost; after Fatal it would double-free);
-* fmi2SetDebugLogging, fmi2CancelStep, fmi2GetStatus and fmi2Get{Integer,Boolean,String}
-  Status (constant answers), fmi2GetRealStatus's state rule (its value, lastSuccessfulTime,
-  is checked after every doStep), and the directional-derivative functions (Error,
-  "not supported", which is right for an FMU that does not provide them);
-* argument encoding in C: value references above 2^31 - 1 reach Python as negative numbers
-  (still refused, but named negative), and a fmi2SetString value that is not UTF-8 leaves a
-  NULL in the list Python receives (our FMUs have no String variable; fmpy always encodes).
-
-Why a child process: the property tests load pythonfmu binaries, which put the FMUs'
-resources/ first on sys.path, share the interpreter with the host and were seen to corrupt
-the heap at teardown; a crash — the very thing these tests look for — would also kill
-pytest and every other result of `make test`. So the hypothesis tests run in a fresh
+Why a child process: a crash — the very thing these tests look for — would kill pytest and
+every other result of `make test`. So the hypothesis tests run in a fresh
 `pytest tests/robustness/fmi_sequences_cases.py` with the same hypothesis profile; this test
 reports its failures (with hypothesis's falsifying sequence) and a crash as a signal. In the
 child the FMUs are extracted once per file and registered with orchestration.slaves, so
-orchestration/pytest_exit.py ends it with pytest's status. BLAS runs single-threaded there:
-the plant's small matrix exponentials only slow down under thread contention.
+orchestration/pytest_exit.py ends it with pytest's status. BLAS runs single-threaded there.
 
     make test    # profile "fast": 60 sequences per FMU, derandomized (same cases every run)
 
@@ -88,6 +67,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -103,6 +83,8 @@ MODELS = ("CamtPlant", "ShiftController")
 #: outcomes each FMU's run must have produced: the test exercised both legal and illegal calls
 REQUIRED = ("outcome ok", "outcome refused", "outcome rejected", "steps accepted",
             "states restored", "resets")  # fmt: skip
+#: and per FMU: the controller's first step at the project's larger step sizes warns
+REQUIRED_FOR = {"ShiftController": ("outcome ok with Warning",)}
 
 
 @pytest.fixture(scope="module")
@@ -114,12 +96,23 @@ def fmu_dir(tmp_path_factory) -> Path:
     return out
 
 
-def test_model_uses_the_fmus_time_tolerance():
+def _c_constant(name: str) -> float:
+    text = (REPO / "fmus" / "native" / "fmi2_functions.c").read_text()
+    match = re.search(rf"^#define {name} (\S+)", text, re.MULTILINE)
+    assert match, f"no #define {name} in fmus/native/fmi2_functions.c"
+    return float(match.group(1))
+
+
+def test_model_uses_the_fmus_time_tolerances():
+    """The slack on t and the controller's fixed-h tolerance are the FMUs' own numbers (no
+    standard gives them): the model and the C source must agree."""
+    from fmi_sequences_cases import _controller_time_ok
     from fmi_sequences_model import TIME_TOLERANCE
 
-    from fmus.slave_support import TIME_TOLERANCE as FMU_TOLERANCE
-
-    assert TIME_TOLERANCE == FMU_TOLERANCE
+    assert _c_constant("TIME_TOLERANCE") == TIME_TOLERANCE
+    rtol = _c_constant("STEP_RTOL")
+    assert _controller_time_ok(1e-3, 0.0, 1e-3 * (1 + 0.5 * rtol))
+    assert not _controller_time_ok(1e-3, 0.0, 1e-3 * (1 + 2 * rtol))
 
 
 def _report(request, line: str) -> None:
@@ -156,11 +149,12 @@ def test_call_sequences_hold_for_both_fmus(fmu_dir, tmp_path, request):
         _report(request, (
             f"\n{CASES.name} on {model}: {s['sequences']} sequences, {s['FMI calls']} FMI "
             f"calls, every one as predicted ({s['calls checked']} checked: "
-            f"{s.get('outcome ok', 0)} legal, {s.get('outcome refused', 0)} refused, "
+            f"{s.get('outcome ok', 0)} legal ({s.get('outcome ok with Warning', 0)} with "
+            f"Warning), {s.get('outcome refused', 0)} refused, "
             f"{s.get('outcome rejected', 0)} rejected steps, {s.get('outcome failed', 0)} "
             f"failed initializations; {s.get('steps accepted', 0)} steps accepted, "
             f"{s.get('states restored', 0)} states restored, {s.get('resets', 0)} resets)"
         ))  # fmt: skip
         assert s["sequences"] >= settings().max_examples, (model, s)
-        missing = [k for k in REQUIRED if not s.get(k)]
+        missing = [k for k in (*REQUIRED, *REQUIRED_FOR.get(model, ())) if not s.get(k)]
         assert not missing, (model, missing, s)

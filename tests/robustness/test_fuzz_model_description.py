@@ -302,8 +302,9 @@ REGRESSIONS = {
     "fmi3": "FMI 3.0: this master drives FMI 2.0",
     # two variables of one name: fmpy's validation refuses it (pinned: check_fmu relies on it)
     "duplicate-name": 'The variable name "motor_speed" (line 52) is not unique',
-    # an output index beyond the variables: fmpy raised IndexError ("list index out of range")
-    "bad-index": "ModelStructure/Outputs (line 268): '999' is not the index of a variable (1..76)",
+    # an output index beyond the variables: fmpy raised IndexError ("list index out of range");
+    # (the message names the line too, which depends on the FMU build's modelDescription)
+    "bad-index": "'999' is not the index of a variable (1..76)",
     # a modelIdentifier that is a path: fmpy would load binaries/linux64/<it>.so from there
     "identifier": "modelIdentifier '../../../tmp/evil' is not a C identifier: it names the",
     # two contract ports on one value reference: setting one sets the other
