@@ -287,7 +287,8 @@ def test_camt_check_fmu_exits_with_a_message(built, folder):
     check()
 
 
-# every bug the fuzzing found, as a regression example: (mutation, the first error expected)
+# every bug the fuzzing found, as a regression example: (mutation, the first error expected,
+# or the fragments it must contain where it names a line of the FMU build's modelDescription)
 REGRESSIONS = {
     "none": None,
     # billion laughs: libxml2 (2.14 here) refuses the amplification itself, in milliseconds
@@ -301,10 +302,12 @@ REGRESSIONS = {
     # FMI 3.0: parsed by fmpy, then checked with FMI 2 rules
     "fmi3": "FMI 3.0: this master drives FMI 2.0",
     # two variables of one name: fmpy's validation refuses it (pinned: check_fmu relies on it)
-    "duplicate-name": 'The variable name "motor_speed" (line 52) is not unique',
-    # an output index beyond the variables: fmpy raised IndexError ("list index out of range");
-    # (the message names the line too, which depends on the FMU build's modelDescription)
-    "bad-index": "'999' is not the index of a variable (1..76)",
+    "duplicate-name": ('The variable name "motor_speed" (line ', ") is not unique"),
+    # an output index beyond the variables: fmpy raised IndexError ("list index out of range")
+    "bad-index": (
+        "ModelStructure/Outputs (line ",
+        "): '999' is not the index of a variable (1..76)",
+    ),
     # a modelIdentifier that is a path: fmpy would load binaries/linux64/<it>.so from there
     "identifier": "modelIdentifier '../../../tmp/evil' is not a C identifier: it names the",
     # two contract ports on one value reference: setting one sets the other
@@ -357,7 +360,9 @@ def test_regressions(built, folder):
         if expected is None:
             assert report.ok, report.text()
         else:
-            assert not report.ok and expected in report.first_error().message, report.text()
+            fragments = (expected,) if isinstance(expected, str) else expected
+            message = report.first_error().message if not report.ok else ""
+            assert message and all(f in message for f in fragments), report.text()
         assert "root:" not in report.text()  # nothing of /etc/passwd
 
     check()
