@@ -15,6 +15,13 @@ first on ``sys.path`` in a child process), the trace of each is reduced to
 and written to ``<out>/<scenario>.npz`` (row indices, the rows, signal names, the commit
 and the step). ``tests/golden/test_golden_traces.py`` reruns the scenarios with the current
 code and compares those rows.
+
+Each file also stores the reference's own **round-off floor** per signal: the largest
+deviation, on the kept rows and relative to the test's scales, between the recorded run and
+the same code with the sums of every step's matrix–vector products taken in reverse order
+(mathematically identical, different round-off). A difference of that size between two
+implementations is round-off, not physics. It can be measured only on a tree with the
+pure-Python step (``plant.discretization.StepMatrices``); elsewhere it is recorded as 0.
 """
 
 from __future__ import annotations
@@ -35,6 +42,14 @@ DECIMATE = 25
 WINDOW = 25
 #: Discrete signals whose changes mark the stages of a shift.
 MARKERS = ("shift_stage", "engaged_gear", "gear_select")
+#: Signals of one physical quantity that share a scale: a small difference of large terms
+#: (the locked cone's torque λ, 0.1 N·m out of a driveline carrying hundreds; the slip
+#: ω2 − i ω3 of two 500 rad/s speeds) is as accurate as the terms, not as its own size.
+SCALE_GROUPS = (
+    ("motor_torque", "dog_torque", "cone_torque", "torque_reference"),
+    ("motor_speed", "sync_speed", "output_speed", "wheel_speed", "sync_slip_speed",
+     "speed_reference"),
+)  # fmt: skip
 
 _CHILD = r"""
 import json, sys, warnings
@@ -42,7 +57,21 @@ import numpy as np
 from orchestration.scenario import load
 from orchestration.runner import simulate
 from orchestration import master
-scenario_path, out = sys.argv[1], sys.argv[2]
+scenario_path, out, reverse = sys.argv[1], sys.argv[2], sys.argv[3] == "reverse"
+if reverse:
+    try:
+        from plant.discretization import StepMatrices
+    except ImportError:
+        print(json.dumps({"floor": False}))
+        raise SystemExit(0)
+
+    def advance_with_flows(self, z):  # the same sums, taken in reverse order
+        n = self._n
+        out = self.combined[:, ::-1] @ z[::-1]
+        return out[:n], out[n:].reshape(-1, n)[:, ::-1] @ z[::-1]
+
+    StepMatrices.advance_with_flows = advance_with_flows
+    StepMatrices.advance = lambda self, z: self.phi[:, ::-1] @ z[::-1]
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
     s = load(scenario_path)
@@ -71,34 +100,60 @@ def kept_rows(trace: np.ndarray, signals: list[str]) -> np.ndarray:
     return np.flatnonzero(keep).astype(np.int32)
 
 
+def scales(values: np.ndarray, signals: list[str]) -> np.ndarray:
+    """The scale each signal's deviation is measured against: its largest magnitude over
+    the kept rows, shared within a group of one physical quantity (see SCALE_GROUPS)."""
+    scale = np.max(np.abs(values), axis=0)
+    for group in SCALE_GROUPS:
+        columns = [signals.index(name) for name in group]
+        scale[columns] = scale[columns].max()
+    scale[scale == 0.0] = 1.0
+    return scale
+
+
+def _run(tree: Path, scenario: Path, tmp: Path, mode: str) -> tuple[dict, np.ndarray | None]:
+    proc = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(scenario), str(tmp), mode],
+        capture_output=True,
+        text=True,
+        cwd=tree,
+        env={"PYTHONPATH": f"{tree / 'src'}:{tree}", "PATH": "/usr/bin:/bin"},
+    )
+    if proc.returncode != 0:
+        raise SystemExit(f"recording {scenario.name} ({mode}) failed:\n{proc.stderr}")
+    meta = json.loads(proc.stdout.strip().splitlines()[-1])
+    if meta.get("floor") is False:
+        return meta, None
+    trace = np.load(tmp)
+    tmp.unlink()
+    return meta, trace
+
+
 def record(tree: Path, out: Path, commit: str) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    env_path = f"{tree / 'src'}:{tree}"
     for scenario in scenarios():
         tmp = out / f".{scenario.stem}.npy"
-        proc = subprocess.run(
-            [sys.executable, "-c", _CHILD, str(scenario), str(tmp)],
-            capture_output=True,
-            text=True,
-            cwd=tree,
-            env={"PYTHONPATH": env_path, "PATH": "/usr/bin:/bin"},
-        )
-        if proc.returncode != 0:
-            raise SystemExit(f"recording {scenario.name} failed:\n{proc.stderr}")
-        meta = json.loads(proc.stdout.strip().splitlines()[-1])
-        trace = np.load(tmp)
-        tmp.unlink()
+        meta, trace = _run(tree, scenario, tmp, "record")
         rows = kept_rows(trace, meta["signals"])
+        _, reordered = _run(tree, scenario, tmp, "reverse")
+        if reordered is None:
+            floor = np.zeros(len(meta["signals"]))
+        else:
+            scale = scales(trace[rows], meta["signals"])
+            floor = np.max(np.abs(reordered[rows] - trace[rows]), axis=0) / scale
         np.savez_compressed(
             out / f"{scenario.stem}.npz",
             rows=rows,
             values=trace[rows],
+            floor=floor,
             n_rows=np.int64(len(trace)),
             signals=np.array(meta["signals"]),
             commit=np.array(commit),
             step=np.float64(meta["step"]),
         )
-        print(f"{scenario.stem}: {len(rows)} of {len(trace)} rows")
+        worst = int(np.argmax(floor))
+        print(f"{scenario.stem}: {len(rows)} of {len(trace)} rows; round-off floor up to "
+              f"{floor[worst]:.2g} ({meta['signals'][worst]})")  # fmt: skip
 
 
 def main() -> None:

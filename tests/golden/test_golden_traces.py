@@ -4,13 +4,21 @@ The golden files (``tests/golden/data``, recorded by ``make golden`` from the co
 in each file: 46c2e2d, the last pure-Python implementation) hold every signal of the
 monolithic backend at a decimated rate plus full-rate windows around each stage change. Each
 scenario is rerun here and every stored row compared, signal by signal, relative to that
-signal's scale over the run (its largest magnitude): a port of the physics or the controller
-that changes a trace by more than RTOL of a signal's range fails, and names the signal, the
-time and both values.
+signal's scale over the run (its largest magnitude, shared within a group of one physical
+quantity: ``make_golden.SCALE_GROUPS``).
+
+The bound is RTOL = 1e-12, or the reference's own round-off band where that is larger: twice
+the largest deviation that the pure-Python reference shows from itself when its step's sums
+are merely taken in another order (``floor`` in the files; up to 3.0e-12, on vehicle_jerk in
+paper_fig7_td400). The closed speed loop of stage 3 and the analytic jerk amplify round-off
+of the state; a port cannot be asked to agree with the reference better than the reference
+agrees with itself. A port of the physics or the controller that changes a trace by more
+fails, and names the signal, the time and both values.
 """
 
 from __future__ import annotations
 
+import sys
 import warnings
 from pathlib import Path
 
@@ -21,15 +29,28 @@ from orchestration.runner import simulate
 from orchestration.scenario import load
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from make_golden import scales  # noqa: E402
+
 ROOT = HERE.parents[1]
 GOLDEN = sorted((HERE / "data").glob("*.npz"))
-#: Largest deviation allowed, relative to each signal's largest magnitude over the run.
+#: The bound where the reference reproduces itself to better than it.
 RTOL = 1e-12
+
+
+def round_off_band() -> float:
+    """Twice the largest round-off floor recorded in the golden files (0 if none was)."""
+    return 2.0 * max(float(np.max(np.load(p)["floor"])) for p in GOLDEN)
 
 
 def test_every_shipped_scenario_has_a_golden_file():
     shipped = {p.stem for p in (ROOT / "scenarios").glob("*.yaml")}
     assert shipped == {p.stem for p in GOLDEN}, "run `make golden` to record the missing ones"
+
+
+def test_the_round_off_band_is_small():
+    # the band is evidence, not a knob: a golden file whose floor grew would show here
+    assert round_off_band() < 1e-11
 
 
 @pytest.mark.parametrize("golden", GOLDEN, ids=[p.stem for p in GOLDEN])
@@ -44,16 +65,20 @@ def test_scenario_reproduces_its_golden_trace(golden):
     assert len(trace) == int(g["n_rows"])
     assert list(_signals()) == signals
     now, then = trace[g["rows"]], g["values"]
-    scale = np.max(np.abs(then), axis=0)
-    scale[scale == 0.0] = 1.0
+    scale = scales(then, signals)
     deviation = np.abs(now - then) / scale
+    bound = max(RTOL, round_off_band())
     worst = np.unravel_index(np.argmax(deviation), deviation.shape)
     row, column = worst
-    assert deviation[worst] <= RTOL, (
+    assert deviation[worst] <= bound, (
         f"{golden.stem}: {signals[column]} at t = {then[row, 0]!r} s is {now[worst]!r}, "
         f"golden {then[worst]!r} (deviation {deviation[worst]:.3g} of the signal's scale "
-        f"{scale[column]:.6g}; golden from commit {g['commit']})"
+        f"{scale[column]:.6g}, bound {bound:.2g}; golden from commit {g['commit']})"
     )
+    # integer signals (stage, gears, requests) and the event sequence they mark: exact
+    for name in ("shift_stage", "engaged_gear", "gear_select", "gear_request"):
+        j = signals.index(name)
+        assert np.array_equal(now[:, j], then[:, j]), f"{golden.stem}: {name} differs"
 
 
 def _signals():
