@@ -7,7 +7,6 @@ import os
 import shutil
 import stat
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -54,14 +53,15 @@ def test_a_corrupted_archive_fails_validation(archive, tmp_path):
 
 
 def test_the_ecos_cli_runs_the_exported_system(archive, tmp_path):
+    """A native host runs the archive's native FMUs with nothing Python-specific in its
+    environment (no `camt fmu-env`: no libpython preloaded, no PYTHONHOME/PYTHONPATH)."""
     ecospy = pytest.importorskip("ecospy", reason="ecospy is a dev dependency (make test)")
     exe = tmp_path / "ecos"
     shutil.copy2(Path(ecospy.__file__).parent / "binaries" / "ecos", exe)
     exe.chmod(exe.stat().st_mode | stat.S_IXUSR)
-    env = dict(os.environ)
-    out = subprocess.run([sys.executable, "-m", "orchestration.cli", "fmu-env", "--format", "env"],
-                         capture_output=True, text=True, check=True).stdout  # fmt: skip
-    env.update(line.split("=", 1) for line in out.splitlines())
+    hidden = ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH", "VIRTUAL_ENV", "LD_LIBRARY_PATH")
+    env = {k: v for k, v in os.environ.items() if k not in hidden}
+    env["PATH"] = "/usr/bin:/bin"
     proc = subprocess.run(
         [str(exe), "simulate", "--path", str(archive), "--stepSize", "1e-4", "--stopTime", "0.05",
          "--noParallel"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
