@@ -39,8 +39,7 @@ def _native(fmu: Path) -> bool:
 
 @pytest.fixture(scope="module")
 def unzipped(fmu_dir, tmp_path_factory) -> dict[str, Path]:
-    if not all(_native(fmu_dir / f"{m}.fmu") for m in MODELS):
-        pytest.skip("the default FMUs are not the native build")
+    assert all(_native(fmu_dir / f"{m}.fmu") for m in MODELS), "the default FMUs must be native"
     out = {}
     for model in MODELS:
         folder = tmp_path_factory.mktemp(model)
@@ -208,3 +207,17 @@ def test_model_description_is_native_and_lists_its_sources(model, fmu_dir, unzip
     (config,) = read_build_description(str(fmu_dir / f"{model}.fmu"))
     assert config.modelIdentifier == model
     assert sorted(config.sourceFileSets[0].sourceFiles) == sorted(_source_files(unzipped[model]))
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmu_manipulation_toolbox_finds_it_compliant(model, fmu_dir, tmp_path):
+    """A second, independent checker: `fmutool -check` (fmu-manipulation-toolbox)."""
+    fmutool = Path(sys.executable).with_name("fmutool")
+    assert fmutool.exists(), "fmu-manipulation-toolbox is a dev dependency (make setup)"
+    proc = subprocess.run([str(fmutool), "-input", str(fmu_dir / f"{model}.fmu"), "-check"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=120)  # fmt: skip
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 0, text
+    assert "seems to be compliant with FMI-2.0" in text, text
+    assert "No semantic error against the FMI-2 standard" in text, text
+    assert "ERROR" not in text and "WARNING" not in text, text
