@@ -107,13 +107,11 @@ def check_ports(scenario: Scenario) -> None:
 
 
 def _sources_mtime() -> float:
-    root = DEFAULT_FMUS["plant"].parent.parent.parent
-    files = [
-        *root.glob("src/plant/*.py"),
-        *root.glob("src/controller/*.py"),
-        *root.glob("fmus/*.py"),
-    ]
-    return max(f.stat().st_mtime for f in files)
+    """The newest modification time of the files the project's FMUs are built from (the C
+    cores, the FMI layer, the port declarations, the builder)."""
+    from fmus.build import source_files
+
+    return max(f.stat().st_mtime for f in source_files())
 
 
 def ensure_default_fmus(scenario: Scenario, quiet: bool) -> None:
