@@ -20,6 +20,7 @@ import math
 import platform
 import shutil
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -258,25 +259,61 @@ _EXTRACTED: dict[tuple, str] = {}
 
 
 def fmus_were_loaded() -> bool:
-    """Whether this process has loaded an FMU binary (see :func:`exit_process`)."""
+    """Whether this process has loaded an FMU binary through FmuSlave."""
     return bool(_EXTRACTED)
 
 
+#: set by FmuSlave when it loads an FMU whose modelDescription says it is Python-written
+_PYTHON_FMU_LOADED = [False]
+
+
+def _is_python_fmu(md) -> bool:
+    tool = (md.generationTool or "").lower()
+    return "pythonfmu" in tool or bool(md.coSimulation.needsExecutionTool)
+
+
+def python_fmus_were_loaded() -> bool:
+    """Whether a Python-written (pythonfmu) FMU binary was loaded into this process, by
+    FmuSlave or by anything else (fmpy.simulate_fmu in a test): such a binary is still
+    mapped, and a pythonfmu binary sits next to its ``resources/pythonfmu`` package. A mapped
+    FMU binary whose folder is gone cannot be told apart: it counts as Python-written."""
+    if _PYTHON_FMU_LOADED[0]:
+        return True
+    try:
+        with open("/proc/self/maps") as f:
+            lines = f.read().splitlines()
+    except OSError:  # not Linux: cannot tell, so be safe
+        return fmus_were_loaded()
+    for line in lines:
+        fields = line.split(None, 5)
+        if len(fields) < 6 or "/binaries/" not in fields[5]:
+            continue
+        path = fields[5]
+        if path.endswith(" (deleted)"):
+            return True
+        binary = Path(path)
+        if (binary.parent.parent.parent / "resources" / "pythonfmu").is_dir():
+            return True
+    return False
+
+
 def exit_process(code: int) -> None:
-    """Exit with `code`; after FMUs were loaded, without the interpreter's teardown.
+    """Exit with `code`; after a Python-written FMU was loaded, without the interpreter's
+    teardown.
 
     pythonfmu binaries loaded into a Python host were seen to corrupt the heap while the
     interpreter finalizes ("corrupted double-linked list", exit 134), after every output was
     written — sporadically, more often after many runs in one process. Everything is flushed
     and closed by the time this is called, so skipping the teardown loses nothing and keeps
-    the exit code the caller's.
+    the exit code the caller's. The project's own FMUs are native C: with only those loaded
+    the process exits through the normal teardown.
     """
     import os
     import sys
 
     sys.stdout.flush()
     sys.stderr.flush()
-    if fmus_were_loaded():
+    if python_fmus_were_loaded():
         _remove_extractions()
         os._exit(code)
     sys.exit(code)
@@ -294,7 +331,6 @@ def _extracted(path) -> str:
     limits, nothing outside a private folder; FmuArchiveError otherwise), never fmpy's
     `extract`.
     """
-    from pathlib import Path
 
     from .fmu_archive import extract as safe_extract
 
@@ -368,6 +404,8 @@ class FmuSlave:
         self.name = name
         self.path = path
         self.md = read_model_description(str(path))
+        if _is_python_fmu(self.md):
+            _PYTHON_FMU_LOADED[0] = True
         self.log: list[str] = []
         self.events: list = []
         self._dead = [False]  # after Fatal: no further call (a cell: read by the hot path)
