@@ -131,7 +131,7 @@ def system_description(scenario: Scenario):
         "containerVersion": "0.1.0",  # the configuration format fmpy 0.3.32's binary reads
         "instantiationToken": token,
         "fixedStepSize": scenario.step,
-        "parallelDoStep": False,  # pythonfmu FMUs share one interpreter: no parallel steps
+        "parallelDoStep": False,  # a Python-written FMU shares its host's interpreter: serial steps
         "components": [
             {
                 "fmiMajorVersion": "2",

@@ -1,4 +1,8 @@
-"""The environment a non-Python FMI host needs to run this project's pythonfmu FMUs.
+"""The environment a non-Python FMI host needs to run Python-written (pythonfmu) FMUs.
+
+The project's own two FMUs are native C and need none of this; third parties' pythonfmu
+FMUs, the template of ``templates/python_controller`` and the fault-injection FMU of the
+tests do.
 
 A pythonfmu FMU embeds no interpreter: its binary links against libpython and imports the
 FMU's Python code, numpy and scipy at instantiation. A Python host (fmpy, ecospy,

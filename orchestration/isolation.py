@@ -13,8 +13,8 @@ run's, and the parent stays usable (`camt run --isolate`; every point of `camt s
       metrics.json, plot, run.json                 FMU log lines appended to JOB/fmu.log
     removes JOB/ (extraction folders too)       result.pkl (RunResult without rows), _exit
 
-Why a fresh interpreter rather than fork: pythonfmu runs an FMU inside its host's
-interpreter, and a Dask worker has threads; a spawned child shares no FMU binary, module or
+Why a fresh interpreter rather than fork: a Python-written (pythonfmu) FMU runs inside its
+host's interpreter, and a Dask worker has threads; a spawned child shares no FMU binary, module or
 lock with the parent. Why files mapped into memory: the rows and the heartbeat written by the
 child live in the page cache, so they outlive its death (SIGKILL included) without a
 protocol; cleaning up is removing one folder. The heartbeat is a few float stores per call
@@ -24,7 +24,7 @@ the kernel (PR_SET_PDEATHSIG).
 
 Memory: RLIMIT_AS (address space) in the child, so an allocation beyond the limit fails
 inside the FMU (MemoryError in Python, NULL from malloc) instead of the machine swapping. A
-normal run's address space peaks at ~0.5 GB (numpy, scipy, fmpy, two pythonfmu FMUs); the
+normal run's address space peaks at ~0.5 GB (numpy, scipy, fmpy and the FMUs); the
 default limit is 4096 MB. A run that fails with a MemoryError, or after its address space
 came within max(128 MB, 10 %) of the limit *and* grew since the FMUs were loaded by at least
 min(64 MB, half the room that was left) — a normal run grows by ~30 MB —, is an FmuMemoryError.
