@@ -503,8 +503,7 @@ def draw_and_run(data, run: Run) -> None:
             run.get(kind, vrs)
             return
         if legal:  # settable variables of the state, valid values
-            stepping = state == STEP_COMPLETE
-            ok = [v for v in vrs if (v.settable_stepping if stepping else v.settable_before_init)]
+            ok = [v for v in vrs if v.settable_in(state)]
             chosen = data.draw(st.lists(st.sampled_from(ok), max_size=4)) if ok else []
             vrs = [v.vr for v in chosen]
             values = [_value(data, run, kind, v, True) for v in chosen]
@@ -566,7 +565,11 @@ def initialize(data, run: Run) -> None:
     chosen = data.draw(
         st.lists(
             st.sampled_from(
-                [v for v in run.info.variables if v.type == kind and v.settable_before_init]
+                [
+                    v
+                    for v in run.info.variables
+                    if v.type == kind and v.settable_in(INITIALIZATION_MODE)
+                ]
             ),
             max_size=3,
         )

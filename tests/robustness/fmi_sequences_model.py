@@ -30,9 +30,10 @@ The rules, and what in the standard each one rests on:
     doStep, terminate                          stepComplete
     get{Real,Integer,Boolean,String}           initializationMode, stepComplete,
                                                terminated, error
-    set{Real,Integer,Boolean,String}           instantiated, initializationMode: inputs and
-                                               variables with initial exact/approx;
+    set{Real,Integer,Boolean,String}           instantiated: inputs, initial exact/approx;
+                                               initializationMode: inputs, initial exact;
                                                stepComplete: inputs, tunable parameters
+                                               (Variable.settable_in)
     reset; get/set/free/serialize/deSerialize  every state (the states of fmi2FreeInstance)
     FMUstate
 
@@ -131,19 +132,22 @@ class Variable:
     minimum: float | None
     maximum: float | None
 
-    @property
-    def settable_before_init(self) -> bool:
-        """instantiated and initializationMode (fmpy's reading of the FMI 2.0 table)."""
-        return self.variability != "constant" and (
-            self.causality == "input" or self.initial in ("exact", "approx")
-        )
-
-    @property
-    def settable_stepping(self) -> bool:
-        """stepComplete: inputs and tunable parameters only."""
-        return self.causality == "input" or (
-            self.causality == "parameter" and self.variability == "tunable"
-        )
+    def settable_in(self, state: str) -> bool:
+        """Whether fmi2Set* may set the variable in `state` (the footnotes of the §4.2.4
+        table): instantiated, variability not constant and initial exact or approx (fmpy
+        reads an input's initial as exact); initializationMode, initial exact or an input;
+        stepComplete, an input or a tunable parameter; no other state."""
+        if self.variability == "constant":
+            return False
+        if state == INSTANTIATED:
+            return self.causality == "input" or self.initial in ("exact", "approx")
+        if state == INITIALIZATION_MODE:
+            return self.causality == "input" or self.initial == "exact"
+        if state == STEP_COMPLETE:
+            return self.causality == "input" or (
+                self.causality == "parameter" and self.variability == "tunable"
+            )
+        return False
 
 
 def _typed(kind: str, text: str | None):
@@ -370,8 +374,7 @@ class Model:
             v = self.fmu.var(vr)
             if v is None or v.type != kind:
                 return self._refuse(f"value reference {vr} is not a {kind}")
-            settable = v.settable_stepping if c.state == STEP_COMPLETE else v.settable_before_init
-            if not settable:
+            if not v.settable_in(c.state):
                 return self._refuse(f"{v.name} ({v.causality}, {v.variability}) not settable")
         expect = self._ok()
         c.values.update(zip(vrs, values, strict=True))
