@@ -285,3 +285,32 @@ def test_step_array_reads_the_input_array(plant):
     twin.input_array[1] = 9.0
     with pytest.raises(PlantInputError, match="gear_select = 9 at"):
         twin.step_array(twin.time, H)
+
+
+def test_step_sizes_of_an_integer_nanosecond_master_reuse_the_step_matrices():
+    """libcosim passes h = double(t_k+1) - double(t_k) of integer-nanosecond time points:
+    thousands of ulps of jitter in h. Those steps reuse the matrices of the first (each
+    fresh set costs milliseconds), agree with steady steps to round-off, and the time
+    still advances by exactly the h given."""
+    import time
+
+    p = PlantParameters()
+    init = consistent_initial_state(p, 1, 10.0, 200.0)
+    u = PlantInputs(init.motor_voltage, 1, 0.0, 0.0)
+    k0, n = 40000, 300
+    jittered = Plant(p, init, start_time=k0 * 100000 / 1e9)
+    steady = Plant(p, init, start_time=k0 * 1e-4)
+    sizes = set()
+    t_start = time.perf_counter()
+    for k in range(k0, k0 + n):
+        t0, t1 = k * 100000 / 1e9, (k + 1) * 100000 / 1e9
+        out = jittered.step(t0, t1 - t0, u)
+        sizes.add(t1 - t0)
+        assert out.time == t1
+    elapsed = time.perf_counter() - t_start
+    assert len(sizes) > 1  # the jitter is there
+    assert elapsed < 0.1 * n * 1e-3  # a fresh set of matrices per step would take >= 1 ms
+    for k in range(k0, k0 + n):
+        ref = steady.step(k * 1e-4, 1e-4, u)
+    a, b = np.array(out[1:]), np.array(ref[1:])
+    assert np.allclose(a, b, rtol=1e-10, atol=1e-9)

@@ -392,11 +392,29 @@ static const CamtModeModel *model_of(CamtPlant *m, int mode)
     return &m->models[mode];
 }
 
-/* the cached matrices of the communication step h (Discretizer.step) */
-static const CamtPlantStepCache *step_of(CamtPlant *m, int mode, double h)
+/* Whether a step of size h starting at t may reuse the matrices of the cached step size hc.
+ * A master that holds time as integer nanoseconds (libcosim; FMI 3 masters generally)
+ * passes h = double(t_{k+1}) − double(t_k), the difference of two rounded time points:
+ * h then jitters by up to ulp(t_{k+1}) — at t ≈ 4 s and h = 0.1 ms some 48 000 ulps of h
+ * (6.5e-12 relative), a different double nearly every step — and an exact-match cache
+ * would recompute the Van Loan step matrices (11 expm of 38 × 38, milliseconds) on every
+ * step. Within 2 ulp(|t| + h) + 4 ulp(hc) the two step sizes are the same step up to the
+ * representation of time itself; the step then integrates over hc instead of h (an error
+ * in the interval of ~1e-15 s, below what the time continuity check already accepts)
+ * while the plant's time still advances to t + h. */
+static int same_step(double h, double hc, double t)
+{
+    double big = fabs(t) + h;
+    double tol = 2.0 * (nextafter(big, INFINITY) - big) + 4.0 * (nextafter(hc, INFINITY) - hc);
+    return hc > 0.0 && fabs(h - hc) <= tol;
+}
+
+/* the cached matrices of the communication step h (Discretizer.step); t: the step's start
+ * (same_step) */
+static const CamtPlantStepCache *step_of(CamtPlant *m, int mode, double h, double t)
 {
     enum { n = CAMT_N_AUG, nn = CAMT_N_AUG * CAMT_N_AUG };
-    if (m->step_h[mode] != h) {
+    if (m->step_h[mode] != h && !same_step(h, m->step_h[mode], t)) {
         CamtPlantStepCache *c = &m->steps[mode];
         const double *combined = m->scratch.combined;
         int i, j, k, e;
@@ -974,7 +992,7 @@ static CamtStatus integrate(CamtPlant *m, double *z, CamtSleeve *sleeve_io, int 
         remaining = h - elapsed;
         model = model_of(m, r->mode);
         if (elapsed == 0.0) {
-            full = step_of(m, r->mode, h);
+            full = step_of(m, r->mode, h, t);
             advance_cached(full, z, z_end, f);
             have_f = 1;
         } else {
@@ -1048,7 +1066,7 @@ static CamtStatus integrate(CamtPlant *m, double *z, CamtSleeve *sleeve_io, int 
             m->quiet_force = force;
             m->quiet_h = h;
             m->quiet_mode = r->mode;
-            step_of(m, r->mode, h);
+            step_of(m, r->mode, h, t);
         }
     }
     *sleeve_io = sleeve;
@@ -1164,8 +1182,8 @@ CamtStatus camt_plant_step(CamtPlant *m, double t, double h, const double inputs
     log.list = m->events;
     log.overflow = 0;
     if (m->quiet_valid && sleeve_equal(&sleeve, &m->quiet_sleeve) && gear == m->quiet_gear &&
-        force == m->quiet_force && h == m->quiet_h) {
-        advance_cached(step_of(m, m->quiet_mode, h), z, z_out, flows);
+        force == m->quiet_force && (h == m->quiet_h || same_step(h, m->quiet_h, t))) {
+        advance_cached(step_of(m, m->quiet_mode, h, t), z, z_out, flows);
         memcpy(z, z_out, sizeof z);
     } else {
         status = integrate(m, z, &sleeve, gear, force, t, h, flows, &lock_loss, &log);
