@@ -253,11 +253,31 @@ void camt_stored_energy(const CamtPlantParams *p, const double *x, double *kinet
 
 /* ------------------------------------------------------------------ column-major BLAS */
 
+/* [lo[l], hi[l]): the rows of column l of a column-major n × n X outside which it is zero
+ * (lo = hi = 0 for a zero column). The products below skip the zero terms: adding t·0 or
+ * 0·x changes nothing but the sign of a zero sum, so the results are those of the full
+ * loops, while the Van Loan blocks [[−Fᵀ, Q], [0, F]] (a zero quarter, sparse F and Q)
+ * cost about half. */
+static void nonzero_rows(int n, const double *X, int *lo, int *hi)
+{
+    for (int l = 0; l < n; l++) {
+        const double *x = X + l * n;
+        int a = 0, b = n;
+        while (a < n && x[a] == 0.0) a++;
+        while (b > a && x[b - 1] == 0.0) b--;
+        lo[l] = a < b ? a : 0;
+        hi[l] = a < b ? b : 0;
+    }
+}
+
 /* C = X·Y + beta·C, n × n column-major (reference dgemm "N","N", alpha = 1); each C(i,j)
- * accumulates l = 0..n-1 in order; the i loop is unrolled for independent chains */
+ * accumulates l = 0..n-1 in order, zero terms skipped (nonzero_rows); the i loop is
+ * unrolled for independent chains */
 static void cm_gemm(int n, const double *restrict X, const double *restrict Y, double beta,
                     double *restrict C)
 {
+    int lo[NMAX], hi[NMAX];
+    nonzero_rows(n, X, lo, hi);
     for (int j = 0; j < n; j++) {
         double *restrict c = C + j * n;
         if (beta == 0.0) {
@@ -268,14 +288,15 @@ static void cm_gemm(int n, const double *restrict X, const double *restrict Y, d
         for (int l = 0; l < n; l++) {
             double t = Y[l + j * n];
             const double *restrict x = X + l * n;
-            int i = 0;
-            for (; i + 4 <= n; i += 4) {
+            int i = lo[l], e = hi[l];
+            if (t == 0.0) continue;
+            for (; i + 4 <= e; i += 4) {
                 c[i] += t * x[i];
                 c[i + 1] += t * x[i + 1];
                 c[i + 2] += t * x[i + 2];
                 c[i + 3] += t * x[i + 3];
             }
-            for (; i < n; i++) c[i] += t * x[i];
+            for (; i < e; i++) c[i] += t * x[i];
         }
     }
 }
@@ -472,6 +493,7 @@ static void cm_getrs_t(int n, const double *restrict A, const int *ipiv, double 
         for (int j = 0; j < n; j++) t[j] = B[i + j * n];
         for (int k = 0; k < i; k++) {
             double a = A[k + i * n];
+            if (a == 0.0) continue; /* a zero term (see nonzero_rows) */
             for (int j = 0; j < n; j++) t[j] -= a * B[k + j * n];
         }
         double d = A[i + i * n];
@@ -481,6 +503,7 @@ static void cm_getrs_t(int n, const double *restrict A, const int *ipiv, double 
         for (int j = 0; j < n; j++) t[j] = B[i + j * n];
         for (int k = i + 1; k < n; k++) {
             double a = A[k + i * n];
+            if (a == 0.0) continue; /* a zero term (see nonzero_rows) */
             for (int j = 0; j < n; j++) t[j] -= a * B[k + j * n];
         }
         for (int j = 0; j < n; j++) B[i + j * n] = t[j];
@@ -614,23 +637,27 @@ static int pade_UV_calc(double *Am, int n, int m)
     return info;
 }
 
-/* row-major C = X·Y (numpy's X @ Y) */
+/* row-major C = X·Y (numpy's X @ Y), zero terms skipped as in cm_gemm (the rows of a
+ * row-major Y are the columns of a column-major one) */
 static void matmul(int n, const double *restrict X, const double *restrict Y, double *restrict C)
 {
+    int lo[NMAX], hi[NMAX];
+    nonzero_rows(n, Y, lo, hi);
     for (int i = 0; i < n; i++) {
         double *restrict c = C + i * n;
         for (int j = 0; j < n; j++) c[j] = 0.0;
         for (int k = 0; k < n; k++) {
             double t = X[i * n + k];
             const double *restrict y = Y + k * n;
-            int j = 0;
-            for (; j + 4 <= n; j += 4) {
+            int j = lo[k], e = hi[k];
+            if (t == 0.0) continue;
+            for (; j + 4 <= e; j += 4) {
                 c[j] += t * y[j];
                 c[j + 1] += t * y[j + 1];
                 c[j + 2] += t * y[j + 2];
                 c[j + 3] += t * y[j + 3];
             }
-            for (; j < n; j++) c[j] += t * y[j];
+            for (; j < e; j++) c[j] += t * y[j];
         }
     }
 }
