@@ -100,6 +100,7 @@ _pack_time = struct.Struct("=2d").pack_into
 _unpack_outputs = struct.Struct(_native.PACKED_FORMAT).unpack_from
 _CALL, _PACKED = _native.OFFSET_CALL, _native.OFFSET_PACKED
 _STEP = _native.STEP_CALL
+_ndarray = np.ndarray
 
 
 class Plant:
@@ -283,6 +284,9 @@ class Plant:
         try:
             if inputs is None:
                 _pack_time(model, _CALL, t, h)
+            elif inputs.__class__ is _ndarray:
+                # tolist: star-unpacking an array makes a numpy scalar per item (~1 us more)
+                _pack_call(model, _CALL, t, h, *inputs.tolist())
             else:
                 _pack_call(model, _CALL, t, h, *inputs)
         except (TypeError, struct.error):
