@@ -1,11 +1,10 @@
 """The FMI side of the call-sequence tests: the project's FMUs under fmpy's FMU2Slave.
 
-One extraction per FMU file and process, shared by every instance and registered with
-orchestration.slaves (which removes it at exit; the pytest plugin orchestration/pytest_exit.py
-ends the process with pytest's status). Every call goes through :meth:`Instance.call`, which
-returns the FMI status (never raises for one), the value and the log messages the call
-produced, each with the status it was logged with; anything else than an FMICallException
-out of fmpy would be a broken binding and is passed on.
+One extraction per FMU file and process, shared by every instance, made by
+orchestration.slaves (its safe extraction, removed at exit). Every call goes through
+:meth:`Instance.call`, which returns the FMI status (never raises for one), the value and
+the log messages the call produced, each with the status it was logged with; anything else
+than an FMICallException out of fmpy would be a broken binding and is passed on.
 
 The logger callback is variadic: the FMUs pass their text as the argument of a "%s" format,
 which a ctypes callback cannot read. fmpy's native logger proxy (fmpy.logging.addLoggerProxy)
