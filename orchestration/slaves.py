@@ -62,22 +62,73 @@ class _InProcess:
     """The array interface of the in-process components (see FmuSlave): `inputs` in port
     order, `outputs` in port order, `push()` (nothing to do), `step`, `advance`.
 
-    The component is called in one place, `_call_component(t, h)`: its array method
-    (`step_array`: the inputs array in, a view of the outputs back) when it has one, else its
+    With a component that has the array API (`input_array`, `step_array`, `output_array`),
+    `inputs` IS the component's input array once it exists (the master's gather writes the
+    component's inputs in place), and a step is `step_array(t, h)` with no inputs argument
+    followed by one memoryview copy of the component's outputs into `outputs` (the master's
+    signal vector after `bind_outputs`): no allocation per step. Without it, the component's
     object API with the inputs as a list (Integer ports as int)."""
 
     _INPUTS: tuple = ()
     _OUTPUTS: tuple = ()
+    _component_outputs: np.ndarray | None = None  # the component's live output array
 
     def _setup_buffers(self) -> None:
         self.input_order = np.arange(len(self._INPUTS), dtype=np.intp)
         self.inputs = np.zeros(len(self._INPUTS))
         self.outputs = np.zeros(len(self._OUTPUTS))
         self._int_inputs = [k for k, p in enumerate(self._INPUTS) if p.type != "Real"]
+        self._step_array = None
+        self._bind_hot_path()
+
+    def _adopt_input_array(self, component) -> None:
+        """Use the component's own input array as `inputs` (its current values kept)."""
+        array = getattr(component, "input_array", None)
+        if (
+            self._step_array is not None
+            and isinstance(array, np.ndarray)
+            and array.shape == self.inputs.shape
+            and array.dtype == np.float64
+            and array.flags.writeable
+        ):
+            array[:] = self.inputs
+            self.inputs = array
+        else:
+            self._step_array = None  # no array API to write into: the list path
 
     def bind_outputs(self, buffer: np.ndarray) -> None:
         buffer[:] = self.outputs
         self.outputs = buffer
+        self._bind_hot_path()
+
+    def _bind_hot_path(self) -> None:
+        """`step` (= `advance`): the component's step, then its outputs into `outputs`."""
+        name, step_array, outputs = self.name, self._step_array, self.outputs
+        if step_array is None:
+
+            def step(t: float, h: float) -> None:
+                try:
+                    outputs[:] = self._call_component(t, h)
+                except Exception as exc:
+                    raise SlaveError(name, "step", t, "error", str(exc)) from exc
+
+        else:
+            source = self._component_outputs
+            dst = memoryview(outputs).cast("B") if outputs.flags.c_contiguous else None
+            src = memoryview(source).cast("B") if dst is not None else None
+            dt = self._time_offset
+
+            def step(t: float, h: float) -> None:
+                try:
+                    out = step_array(t + h if dt else t, h)
+                except Exception as exc:
+                    raise SlaveError(name, "step", t, "error", str(exc)) from exc
+                if out is source and src is not None:
+                    dst[:] = src
+                else:  # pragma: no cover - a component that returns another array
+                    outputs[:] = out
+
+        self.step = self.advance = step
 
     def _values(self) -> list:
         values = self.inputs.tolist()
@@ -91,20 +142,13 @@ class _InProcess:
     def push(self) -> None:
         pass
 
-    def step(self, t: float, h: float) -> None:
-        try:
-            self.outputs[:] = self._call_component(t, h)
-        except Exception as exc:
-            raise SlaveError(self.name, "step", t, "error", str(exc)) from exc
-
-    advance = step
-
 
 class PythonPlant(_InProcess):
     """The plant component in-process (no FMI), with the FMU adapter's semantics."""
 
     name = "plant (python)"
     _INPUTS, _OUTPUTS = PLANT_INPUTS, PLANT_OUTPUTS
+    _time_offset = False  # the plant steps from t
 
     def __init__(self, parameters: dict) -> None:
         values = {p.name: p.start for p in PLANT_PARAMETERS}
@@ -112,7 +156,6 @@ class PythonPlant(_InProcess):
         self._values_at_start = values
         self._params = plant_parameters(values)
         self._plant: Plant | None = None
-        self._step_array = None
         self._setup_buffers()
 
     def initialize(self, start: float, stop: float, inputs: list) -> None:
@@ -121,14 +164,14 @@ class PythonPlant(_InProcess):
             self._params, int(v["initial_gear"]), float(v["initial_vehicle_speed"]),
             float(v["initial_motor_torque"]), road_grade=float(v["initial_road_grade"]),
         )  # fmt: skip
-        self._plant = Plant(self._params, init, start_time=start)
-        self._step_array = getattr(self._plant, "step_array", None)
-        self.outputs[:] = self._plant.outputs[1:]
+        plant = self._plant = Plant(self._params, init, start_time=start)
+        self._step_array = getattr(plant, "step_array", None)
+        self._component_outputs = getattr(plant, "output_array", None)
+        self._adopt_input_array(plant)
+        self.outputs[:] = plant.outputs[1:]
+        self._bind_hot_path()
 
     def _call_component(self, t: float, h: float):
-        step_array = self._step_array
-        if step_array is not None:  # a list: unpacked faster than an array's numpy scalars
-            return step_array(t, h, self.inputs.tolist())
         return self._plant.step(t, h, PlantInputs(*self._values()))[1:]
 
     def terminate(self) -> None:
@@ -144,12 +187,16 @@ class PythonController(_InProcess):
 
     name = "controller (python)"
     _INPUTS, _OUTPUTS = CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
+    _time_offset = True  # the controller's sample at t + h (outputs for the next interval)
 
     def __init__(self, parameters: dict) -> None:
         self._params = controller_parameters(parameters)
         self._ctl = ShiftController(self._params)
-        self._step_array = getattr(self._ctl, "step_array", None)
         self._setup_buffers()
+        self._step_array = getattr(self._ctl, "step_array", None)
+        self._component_outputs = getattr(self._ctl, "output_array", None)
+        self._adopt_input_array(self._ctl)
+        self._bind_hot_path()
 
     def initialize(self, start: float, stop: float, inputs: list | None) -> None:
         if inputs is None:  # the FMU's start values
@@ -158,9 +205,6 @@ class PythonController(_InProcess):
         self.outputs[:] = initial_outputs(self._params, ControllerInputs(*self._values()))
 
     def _call_component(self, t: float, h: float):
-        step_array = self._step_array
-        if step_array is not None:
-            return step_array(t + h, h, self.inputs)
         return self._ctl.step(t + h, h, ControllerInputs(*self._values()))
 
     def terminate(self) -> None:
