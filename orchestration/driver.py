@@ -43,6 +43,40 @@ class Driver:
         if not isinstance(self._grade, Table):
             self.grade = self._constant_grade
 
+    @property
+    def constant(self) -> bool:
+        """Whether the inputs depend on time only through the timed requests (constant demand
+        and grade, no threshold trigger): then :meth:`request_steps` says all there is."""
+        return not (
+            isinstance(self._demand, Table) or isinstance(self._grade, Table) or self._triggers
+        )
+
+    def request_steps(self, t0: float, h: float, n: int) -> list[tuple[int, int]]:
+        """The timed requests on the grid t_j = t0 + j·h, j = 0..n: (j, gear) for each j at
+        which :meth:`gear_request` (called at every t_j in order, from a new driver) returns a
+        different value than at t_(j-1) (j = 0: than 0), ascending. The same comparisons as
+        gear_request (at <= t_j + 1e-12) on the same floats, so the same values; threshold
+        triggers are not included."""
+        first: list[tuple[int, int]] = []  # (first j at which request i is due, its gear)
+        for at, gear in zip(self._timed_at, self._timed_gear, strict=True):
+            if not at <= t0 + n * h + 1e-12:
+                break  # sorted: this and the later ones are never due on the grid
+            j = min(max(int((at - t0) / h) - 1, 0), n)
+            while j > 0 and at <= t0 + (j - 1) * h + 1e-12:
+                j -= 1
+            while not at <= t0 + j * h + 1e-12:
+                j += 1
+            first.append((j, gear))
+        changes: list[tuple[int, int]] = []
+        request = 0
+        for i, (j, gear) in enumerate(first):
+            if i + 1 < len(first) and first[i + 1][0] == j:
+                continue  # a later request due at the same point wins (bisect_right)
+            if gear != request:
+                changes.append((j, gear))
+                request = gear
+        return changes
+
     def _constant_demand(self, t: float) -> float:
         return self._demand
 

@@ -149,19 +149,26 @@ def run(
     # every communication point is kept (metrics need the full rate); the trace file is
     # written at the scenario's record interval
     driver = Driver(scenario, PLANT_OUT)
-    shape = (n + 1, len(SIGNALS))
+    width = len(SIGNALS)
+    shape = (n + 1, width)
     if rows is None:
         rows = np.full(shape, np.nan)
-    elif rows.shape != shape or rows.dtype != np.float64:
-        raise ValueError(f"rows: expected float64 {shape}, got {rows.dtype} {rows.shape}")
+    elif rows.shape != shape or rows.dtype != np.float64 or not rows.flags.c_contiguous:
+        raise ValueError(
+            f"rows: expected C-contiguous float64 {shape}, got {rows.dtype} {rows.shape}"
+        )
     clock = time.perf_counter
     in_slaves = 0.0
     wall0 = clock()
     k = 0
     n_rec = 0
+    looping = False
     error = None
-    signals = np.zeros(len(SIGNALS))  # the master's signal vector: one trace row
-    rest, row_rest, row_time = signals[1:], rows[:, 1:], rows[:, 0]
+    signals = np.zeros(width)  # the master's signal vector: one trace row
+    # scalar stores and row copies through memoryviews (no numpy call per value)
+    sig = memoryview(signals)
+    rest = sig[1:]
+    recorded_rows = memoryview(rows).cast("B").cast("d")  # the rows, flat
     plant_slave, controller_slave = plant, controller
     plant, controller = _array_slave(plant, "plant"), _array_slave(controller, "controller")
     try:
@@ -182,8 +189,8 @@ def run(
         gather_c = _CTL_SOURCES[controller.input_order]
         take = signals.take  # mode "clip" (the indices are valid): no buffered copy of the result
         p_in, c_in = plant.inputs, controller.inputs
-        row_rest[0] = rest
-        row_time[0] = t0  # last: a row with a time is complete
+        rows[0] = signals
+        recorded_rows[0] = t0  # last: a row with a time is complete
         n_rec = 1
         jacobi = scenario.coupling == "jacobi"
         plant_first = scenario.order[0] == "plant"
@@ -204,45 +211,91 @@ def run(
                 timing, (ppush, pstep, padvance, cpush, cstep, cadvance)
             )
         grade_of, demand_of, request_of = driver.grade, driver.torque_demand, driver.gear_request
-        chunk = 2000 if progress is not None else n
-        for start in range(0, n, chunk):
-            for k in range(start, min(start + chunk, n)):
-                t = t0 + k * h
-                t1 = t0 + (k + 1) * h
-                if jacobi:  # every output at t_k, every input set, both step from t_k
-                    signals[_GRADE] = grade_of(t, yp)
-                    signals[_DEMAND] = demand_of(t)
-                    signals[_REQUEST] = request_of(t, yp)
+        # The external inputs: with a constant demand and grade and only timed requests
+        # (`driver.constant`), the demand and grade stay as set at t0 and the request
+        # changes between steps at known points: the steps run in segments between those
+        # points with no driver call. Else the driver is called at every step as below.
+        dynamic = not driver.constant
+        # where the loop stops: (before step k, the request to set or None)
+        stops: dict[int, int | None] = {}
+        if not dynamic:
+            # the request at t_j is evaluated in step j - 1 (Gauss-Seidel, plant first: with
+            # the plant outputs at t_k+1; the plant does not read it), else in step j
+            shift = 1 if plant_first and not jacobi else 0
+            for j, gear in driver.request_steps(t0, h, n):
+                if j > 0 and j - shift < n:
+                    stops[j - shift] = gear
+            if 0 in stops:  # before the first step
+                sig[_REQUEST] = stops.pop(0)
+        # progress every 2000 steps and at the end
+        reports = set(range(2000, n, 2000)) | {n} if progress is not None and n else set()
+        for b in reports:
+            stops.setdefault(b, None)
+        stops.setdefault(n, None)
+        start = 0
+        i = width  # the flat index of row k + 1's time
+        looping = True
+        for stop in sorted(stops):
+            k = start
+            if jacobi:  # every output at t_k, every input set, both step from t_k
+                for k in range(start, stop):
+                    t = t0 + k * h
+                    if dynamic:
+                        sig[_GRADE] = grade_of(t, yp)
+                        sig[_DEMAND] = demand_of(t)
+                        sig[_REQUEST] = request_of(t, yp)
                     take(gather_p, None, p_in, "clip")
                     take(gather_c, None, c_in, "clip")
                     ppush()
                     cpush()
                     pstep(t, h)
                     cstep(t, h)
-                elif plant_first:  # the controller sees the plant at t_k+1
-                    signals[_GRADE] = grade_of(t, yp)
+                    recorded_rows[i + 1 : i + width] = rest
+                    recorded_rows[i] = t0 + (k + 1) * h  # last: a row with a time is complete
+                    i += width
+            elif plant_first:  # the controller sees the plant at t_k+1
+                for k in range(start, stop):
+                    t = t0 + k * h
+                    if dynamic:
+                        sig[_GRADE] = grade_of(t, yp)
                     take(gather_p, None, p_in, "clip")
                     padvance(t, h)
-                    signals[_DEMAND] = demand_of(t1)
-                    signals[_REQUEST] = request_of(t1, yp)
+                    t1 = t0 + (k + 1) * h
+                    if dynamic:
+                        sig[_DEMAND] = demand_of(t1)
+                        sig[_REQUEST] = request_of(t1, yp)
                     take(gather_c, None, c_in, "clip")
                     cadvance(t, h)
-                else:  # the controller steps first, on the plant at t_k
-                    signals[_DEMAND] = demand_of(t)
-                    signals[_REQUEST] = request_of(t, yp)
+                    recorded_rows[i + 1 : i + width] = rest
+                    recorded_rows[i] = t1  # last: a row with a time is complete
+                    i += width
+            else:  # the controller steps first, on the plant at t_k
+                for k in range(start, stop):
+                    t = t0 + k * h
+                    if dynamic:
+                        sig[_DEMAND] = demand_of(t)
+                        sig[_REQUEST] = request_of(t, yp)
                     take(gather_c, None, c_in, "clip")
                     cadvance(t, h)
-                    signals[_GRADE] = grade_of(t, yp)
+                    if dynamic:
+                        sig[_GRADE] = grade_of(t, yp)
                     take(gather_p, None, p_in, "clip")
                     padvance(t, h)
-                row_rest[k + 1] = rest
-                row_time[k + 1] = t1  # last: a row with a time is complete
-                n_rec = k + 2
-            if progress is not None:
-                progress(min(start + chunk, n), n)
+                    recorded_rows[i + 1 : i + width] = rest
+                    recorded_rows[i] = t0 + (k + 1) * h  # last: a row with a time is complete
+                    i += width
+            k = start = stop  # steps done
+            gear = stops[stop]
+            if gear is not None:
+                sig[_REQUEST] = gear
+            if stop in reports:
+                progress(stop, n)
         k = n
+        n_rec = n + 1
     except Exception as exc:  # a slave failure: keep what was computed
         error = exc
+        if looping:  # k: the step that failed, or the steps done between two segments
+            n_rec = k + 1
     finally:
         for slave in (plant, controller):
             try:
