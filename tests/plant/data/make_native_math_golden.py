@@ -159,10 +159,10 @@ def _initial_states(p, consistent_initial_state, ParameterError) -> list:
 def golden(ref: Path) -> dict:
     sys.path.insert(0, str(ref / "src"))
     import numpy as np
+    from plant.discretization import Mode, ModeModel, row_of
 
     import plant
     from plant import driveline, energy, road_load
-    from plant.discretization import Mode, ModeModel, row_of
     from plant.errors import ParameterError
     from plant.initial_state import consistent_initial_state
     from plant.parameters import PlantParameters
