@@ -37,8 +37,8 @@ demo: $(STAMP)
 	$(VENV)/bin/camt run scenarios/paper_fig5_td200.yaml --out out/demo
 
 lint: $(STAMP)
-	$(PY) -m ruff check .
-	$(PY) -m ruff format --check .
+	$(PY) -m ruff check --no-cache .
+	$(PY) -m ruff format --no-cache --check .
 
 format: $(STAMP)
 	$(PY) -m ruff format .
