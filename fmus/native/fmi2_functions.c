@@ -551,8 +551,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
         return refuse(inst, "fmi2DoStep",
                       "allowed only in state stepComplete, after fmi2ExitInitializationMode");
     }
-    repr(t, a);
-    const char *why = NULL;
+    const char *why = NULL; /* t is formatted only for a message: repr costs microseconds */
     char text[CAMT_MESSAGE_SIZE + 200];
     double last = inst->b.time;
     if (!(isfinite(h) && h > 0.0)) {
@@ -560,10 +559,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
         snprintf(text, sizeof text, "communication step size h = %s s must be finite and > 0", b);
         why = text;
     } else if (!isfinite(t)) {
+        repr(t, a);
         snprintf(text, sizeof text, "communication point t = %s s is not finite", a);
         why = text;
     } else if (fabs(t - last) > TIME_TOLERANCE * fmax(1.0, fabs(last))) {
-        repr(last, b);
+        repr(t, a), repr(last, b);
         snprintf(text, sizeof text, "communication point t = %s s does not continue from the "
                  "last one, t = %s s", a, b);
         why = text;
@@ -586,6 +586,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
         why = inst->message;
     }
     if (why) {
+        repr(t, a);
         log_status(inst, fmi2Discard, "fmi2DoStep at t = %s s rejected: %s", a, why);
         return fmi2Discard;
     }
@@ -594,6 +595,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
     if (!inst->b.has_h) inst->b.h = h, inst->b.has_h = 1;
     const char *warning = cls->warning ? cls->warning(inst->model) : NULL;
     if (warning && warning[0]) {
+        repr(t, a);
         log_status(inst, fmi2Warning, "fmi2DoStep at t = %s s: %s", a, warning);
         return fmi2Warning;
     }
