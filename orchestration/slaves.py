@@ -661,6 +661,88 @@ class FmuSlave:
         self._push_status, self._read_status = push_status, read_status
         # (a Python stack at a crash in the FMU names these: the step and its read)
         self.push, self.step, self.advance = push, step_and_read, push_step_and_read
+        self._bind_native_exchange(lib, comp)
+
+    def _bind_native_exchange(self, lib, comp) -> None:
+        """The same per-step sequences as one foreign call each into the C helper
+        (orchestration/native/fmu_exchange.c), if it is available: it makes the fmi2 calls
+        of the loaded binary with the heartbeat codes, the set-on-change of the Integer
+        inputs, the time of the step and the finiteness test; the errors are raised here,
+        by the same paths as the pure-ctypes closures (kept when there is no C compiler)."""
+        from orchestration import native
+
+        ex = native.library()
+        if ex is None:
+            return
+        address = lambda fn: ctypes.cast(fn, ctypes.c_void_p).value  # noqa: E731
+        hb = (ctypes.c_double * len(self._hb)).from_buffer(self._hb)
+        positions = np.ascontiguousarray(self._out_int_positions, dtype=np.int64)
+        last_ints = np.zeros(len(self._vr_in_int))
+        code0, t_slot = self._code0, 1 + self._slot
+        ctx = native.ExchangeContext(
+            comp=comp.value, set_real=address(lib.fmi2SetReal),
+            set_int=address(lib.fmi2SetInteger), do_step=address(lib.fmi2DoStep),
+            get_real=address(lib.fmi2GetReal), get_int=address(lib.fmi2GetInteger),
+            hb=ctypes.addressof(hb), t_slot=t_slot,
+            c_set_real=code0 + _CALL["fmi2SetReal"], c_set_int=code0 + _CALL["fmi2SetInteger"],
+            c_do_step=code0 + _CALL["fmi2DoStep"], c_get_real=code0 + _CALL["fmi2GetReal"],
+            c_get_int=code0 + _CALL["fmi2GetInteger"],
+            n_in_real=self._n_in_real, n_in_int=len(self._vr_in_int),
+            n_out_real=self._n_out_real, n_out_int=len(self._vr_out_int),
+            n_out=len(self.outputs),
+            vr_in_real=self._vr_in_real.ctypes.data, vr_in_int=self._vr_in_int.ctypes.data,
+            vr_out_real=self._vr_out_real.ctypes.data, vr_out_int=self._vr_out_int.ctypes.data,
+            inputs=self.inputs.ctypes.data, in_int=self._in_int.ctypes.data,
+            outputs=self.outputs.ctypes.data,
+            out_int=ctypes.addressof(self._out_int), out_int_positions=positions.ctypes.data,
+            last_ints=last_ints.ctypes.data, have_last=0, status=0,
+        )  # fmt: skip
+        # what the context points to lives as long as the context does
+        self._exchange = (ctx, hb, positions, last_ints, self.inputs, self.outputs)
+        ref = ctypes.c_void_p(ctypes.addressof(ctx))
+        c_push, c_step = ex.camt_exchange_push, ex.camt_exchange_step_read
+        c_push_step = ex.camt_exchange_push_step_read
+        hbv, dead, fail, name = self._hb, self._dead, self._fail, self.name
+        calls = {native.EX_DO_STEP: "doStep", native.EX_GET_REAL: "getReal",
+                 native.EX_GET_INT: "getInteger"}  # fmt: skip
+        nonfinite, pushing = native.EX_NONFINITE, (native.EX_SET_REAL, native.EX_SET_INT)
+
+        def push_status() -> int:
+            """Set the inputs: 0 (or Warning) on success, else the failing status."""
+            return ctx.status if c_push(ref) else 0
+
+        def failed(code: int, t: float) -> None:
+            if code == nonfinite:
+                self._check_finite("fmi2DoStep", t)
+            elif code in pushing:  # at the last communication point (this FMU's time)
+                fail("setReal/setInteger", hbv[t_slot], _StatusError(ctx.status))
+            else:
+                fail(calls[code], t, _StatusError(ctx.status))
+
+        def push() -> None:
+            if dead[0]:
+                raise SlaveError(name, "setReal/setInteger", hbv[t_slot], "refused",
+                                 "the instance returned Fatal")  # fmt: skip
+            if c_push(ref):
+                fail("setReal/setInteger", hbv[t_slot], _StatusError(ctx.status))
+
+        def step_and_read(t: float, h: float) -> None:
+            if dead[0]:
+                raise SlaveError(name, "doStep", t, "refused", "the instance returned Fatal")
+            code = c_step(ref, t, h)
+            if code:
+                failed(code, t)
+
+        def push_step_and_read(t: float, h: float) -> None:
+            if dead[0]:
+                raise SlaveError(name, "doStep", t, "refused", "the instance returned Fatal")
+            code = c_push_step(ref, t, h)
+            if code:
+                failed(code, t)
+
+        self._push_status = push_status
+        # (a Python stack at a crash in the FMU names these: the step and its read)
+        self.push, self.step, self.advance = push, step_and_read, push_step_and_read
 
     def set_inputs(self, values) -> None:
         """The inputs in the contract's input-port order."""
