@@ -669,8 +669,10 @@ class FmuSlave:
         of the loaded binary with the heartbeat codes, the set-on-change of the Integer
         inputs, the time of the step and the finiteness test; the errors are raised here,
         by the same paths as the pure-ctypes closures (kept when there is no C compiler)."""
-        from orchestration import native
-
+        try:  # (pyproject lists the package orchestration only: a wheel may lack this one)
+            from orchestration import native
+        except ImportError:
+            return
         ex = native.library()
         if ex is None:
             return
