@@ -94,7 +94,10 @@ static void repr(double x, char out[REPR_SIZE]) {
     }
 }
 
+/* Warning, Error and Fatal are always reported; OK and Discard messages only with logging on
+ * (FMI 2.0.4 §2.1.3: with loggingOn = fmi2False the logger "should not" show them). */
 static void emit(Instance *inst, fmi2Status status, const char *category, const char *text) {
+    if ((status == fmi2OK || status == fmi2Discard) && !inst->logging_on) return;
     if (inst->cb.logger) inst->cb.logger(inst->cb.componentEnvironment, inst->name, status,
                                          category, "%s", text);
 }

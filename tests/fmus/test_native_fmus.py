@@ -221,3 +221,34 @@ def test_fmu_manipulation_toolbox_finds_it_compliant(model, fmu_dir, tmp_path):
     assert "seems to be compliant with FMI-2.0" in text, text
     assert "No semantic error against the FMI-2 standard" in text, text
     assert "ERROR" not in text and "WARNING" not in text, text
+
+
+@pytest.mark.parametrize("logging_on", [True, False])
+def test_a_rejected_step_is_logged_only_with_logging_on(logging_on, fmu_dir, tmp_path):
+    """FMI 2.0.4 §2.1.3: Discard's message goes to the logger only with loggingOn = true;
+    Error's always."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+    fmu = fmu_dir / "CamtPlant.fmu"
+    md = read_model_description(str(fmu))
+    unzipped = extract(str(fmu), unzipdir=str(tmp_path))
+    identifier = md.coSimulation.modelIdentifier
+    slave = FMU2Slave(
+        guid=md.guid, unzipDirectory=unzipped, modelIdentifier=identifier, instanceName="p"
+    )
+    statuses = []
+    logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: statuses.append(status))
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = logger
+    slave.instantiate(callbacks=callbacks, loggingOn=logging_on)
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    do_step = slave._functions["fmi2DoStep"]  # the C entry point: no status check
+    assert do_step(slave.component, 0.0, -1.0, 1) == 2  # h < 0: fmi2Discard
+    assert statuses == ([2] if logging_on else [])
+    assert do_step(slave.component, 0.0, 1e-4, 1) == 0  # the instance is still usable
+    assert slave._functions["fmi2EnterInitializationMode"](slave.component) == 3  # illegal
+    assert statuses[-1] == 3  # Error is reported whatever loggingOn says
+    slave.freeInstance()
