@@ -56,7 +56,42 @@ def _gains(params, struct, fill):
     return gains
 
 
-class CurrentLoop:
+def _gain(name: str) -> property:
+    """A read-only view of one member of the loop's gains struct."""
+    return property(lambda self: getattr(self._gains, name))
+
+
+def _state_member(name: str) -> property:
+    """A read-write view of one member of the loop's state struct (in the core when the loop
+    is a controller's)."""
+    return property(
+        lambda self: getattr(self._state, name),
+        lambda self, value: setattr(self._state, name, value),
+    )
+
+
+class _Loop:
+    """A loop on the core's gains and state structs (subclasses name the structs)."""
+
+    __slots__ = ("_gains", "_owner", "_state")
+    _GAINS: type
+    _FILL_GAINS: object
+    _STATE: type
+
+    def __init__(self, params: ControllerParameters) -> None:
+        self._gains = _gains(params, self._GAINS, self._FILL_GAINS)
+        self._state = self._STATE()
+        self._owner = None
+
+    @classmethod
+    def _view(cls, owner, state):
+        """A loop on the state struct `state` that lives in `owner` (a controller core)."""
+        loop = cls(owner.params)
+        loop._state, loop._owner = state, owner
+        return loop
+
+
+class CurrentLoop(_Loop):
     """Current PI with back-EMF feed-forward and voltage/current limits (units: V, A, rad/s).
 
     Attributes after :meth:`voltage`: ``integral`` [V] (the R·ω_c·∫e term) and
@@ -64,43 +99,14 @@ class CurrentLoop:
     ``Ki`` = R·ω_c and the model values ``R``, ``Ke``, ``KT``, ``V_max``, ``I_max``.
     """
 
-    __slots__ = ("_gains", "_owner", "_state")
+    __slots__ = ()
+    _GAINS = _native.CurrentLoopGains
+    _FILL_GAINS = staticmethod(_native.current_loop_gains)
+    _STATE = _native.CurrentLoopState
 
-    def __init__(self, params: ControllerParameters) -> None:
-        self._gains = _gains(params, _native.CurrentLoopGains, _native.current_loop_gains)
-        self._state = _native.CurrentLoopState()
-        self._owner = None
-
-    @classmethod
-    def _view(cls, owner, state) -> CurrentLoop:
-        """A loop on the state struct `state` that lives in `owner` (a controller core)."""
-        loop = cls(owner.params)
-        loop._state, loop._owner = state, owner
-        return loop
-
-    Kp = property(lambda self: self._gains.Kp)
-    Ki = property(lambda self: self._gains.Ki)
-    R = property(lambda self: self._gains.R)
-    Ke = property(lambda self: self._gains.Ke)
-    KT = property(lambda self: self._gains.KT)
-    V_max = property(lambda self: self._gains.V_max)
-    I_max = property(lambda self: self._gains.I_max)
-
-    @property
-    def integral(self) -> float:
-        return self._state.integral
-
-    @integral.setter
-    def integral(self, value: float) -> None:
-        self._state.integral = value
-
-    @property
-    def saturation(self) -> int:
-        return self._state.saturation
-
-    @saturation.setter
-    def saturation(self, value: int) -> None:
-        self._state.saturation = value
+    Kp, Ki, R, Ke, KT = _gain("Kp"), _gain("Ki"), _gain("R"), _gain("Ke"), _gain("KT")
+    V_max, I_max = _gain("V_max"), _gain("I_max")
+    integral, saturation = _state_member("integral"), _state_member("saturation")
 
     def start(self, current: float) -> None:
         """Set the integral to R·I [V], the voltage that holds `current` [A] in steady state.
@@ -121,7 +127,7 @@ class CurrentLoop:
         )
 
 
-class SpeedLoop:
+class SpeedLoop(_Loop):
     """Speed PI with acceleration and drag feed-forward and the torque limit (N·m, rad/s).
 
     Use: :meth:`start` at the switch into speed control, then per sample :meth:`torque`
@@ -131,49 +137,14 @@ class SpeedLoop:
     ``Ki`` = ω_s²·J_m, and ``J_m``, ``c_m``, ``T_max``.
     """
 
-    __slots__ = ("_gains", "_owner", "_state")
+    __slots__ = ()
+    _GAINS = _native.SpeedLoopGains
+    _FILL_GAINS = staticmethod(_native.speed_loop_gains)
+    _STATE = _native.SpeedLoopState
 
-    def __init__(self, params: ControllerParameters) -> None:
-        self._gains = _gains(params, _native.SpeedLoopGains, _native.speed_loop_gains)
-        self._state = _native.SpeedLoopState()
-        self._owner = None
-
-    @classmethod
-    def _view(cls, owner, state) -> SpeedLoop:
-        """A loop on the state struct `state` that lives in `owner` (a controller core)."""
-        loop = cls(owner.params)
-        loop._state, loop._owner = state, owner
-        return loop
-
-    Kp = property(lambda self: self._gains.Kp)
-    Ki = property(lambda self: self._gains.Ki)
-    J_m = property(lambda self: self._gains.J_m)
-    c_m = property(lambda self: self._gains.c_m)
-    T_max = property(lambda self: self._gains.T_max)
-
-    @property
-    def integral(self) -> float:
-        return self._state.integral
-
-    @integral.setter
-    def integral(self, value: float) -> None:
-        self._state.integral = value
-
-    @property
-    def error(self) -> float:
-        return self._state.error
-
-    @error.setter
-    def error(self, value: float) -> None:
-        self._state.error = value
-
-    @property
-    def saturation(self) -> int:
-        return self._state.saturation
-
-    @saturation.setter
-    def saturation(self, value: int) -> None:
-        self._state.saturation = value
+    Kp, Ki, J_m, c_m, T_max = _gain("Kp"), _gain("Ki"), _gain("J_m"), _gain("c_m"), _gain("T_max")
+    integral, error = _state_member("integral"), _state_member("error")
+    saturation = _state_member("saturation")
 
     def start(
         self, torque_now: float, reference: float, reference_rate: float, speed: float
