@@ -269,12 +269,7 @@ class ShiftController:
         """The step after the Python-only checks (types, shape); numbers are the core's."""
         t, h, values = _normalize(self._model, t, h, inputs)
         _pack(self._io, 0, t, h, *values)
-        if h != self._h:
-            rc = self._first_with(h, lambda: self._c_step(self._ptr))
-        else:
-            rc = self._c_step(self._ptr)
-        if rc:
-            self._after(rc)
+        self._step_with(h)
         return _new_tuple(ControllerOutputs, _unpack(self._io, _OUT_OFFSET))
 
     def _step_array_checked(self, t: Any, h: Any, inputs: Any) -> np.ndarray:
@@ -288,28 +283,29 @@ class ShiftController:
                     f"got {inputs!r}: {exc}"
                 ) from None
         _pack_time(self._io, 0, t, h)
-        if h != self._h:
-            rc = self._first_with(h, lambda: self._c_step(self._ptr))
-        else:
-            rc = self._c_step(self._ptr)
-        if rc:
-            self._after(rc)
+        self._step_with(h)
         return self._outputs
 
-    def _first_with(self, h: float, call, stacklevel: int = 4) -> int:
-        """A step with a new sample period: pass the SampleRateWarning on, and undo the step
-        if the warning is raised as an error (the state is then unchanged)."""
-        saved = self._model.save()
-        rc = call()
-        if rc & _STATUS == _native.OK:
-            if rc & _WARNING:
-                try:
-                    warnings.warn(SampleRateWarning(self._model.message), stacklevel=stacklevel)
-                except BaseException:
-                    self._model.restore(saved)
-                    raise
-            self._h = h
-        return rc
+    def _step_with(self, h: float) -> None:
+        """The core's step on the packed exchange buffer; a new sample period h [s] passes
+        the SampleRateWarning on, and undoes the step if the warning is raised as an error
+        (the state is then unchanged)."""
+        if h == self._h:
+            rc = self._c_step(self._ptr)
+        else:
+            saved = self._model.save()
+            rc = self._c_step(self._ptr)
+            if rc & _STATUS == _native.OK:
+                if rc & _WARNING:
+                    try:
+                        # stacklevel: the caller of step / step_array
+                        warnings.warn(SampleRateWarning(self._model.message), stacklevel=4)
+                    except BaseException:
+                        self._model.restore(saved)
+                        raise
+                self._h = h
+        if rc:
+            self._after(rc)
 
     def _after(self, rc: int) -> None:
         if rc & _STATUS:
