@@ -647,16 +647,7 @@ class FmuSlave:
             status = push_status()
             if status:
                 fail("setReal/setInteger", hb[t_slot], _StatusError(status))
-            hb[0] = c_do_step
-            status = do_step(comp, t, h, 1)
-            if status > 1:
-                fail("doStep", t, _StatusError(status))
-            status, call = read_status()
-            if status:
-                fail(call, t, _StatusError(status))
-            hb[t_slot] = t + h
-            if not isfinite(sum(values())):  # one test per step; which port only if it fails
-                self._check_finite("fmi2DoStep", t)
+            step_and_read(t, h)
 
         self._push_status, self._read_status = push_status, read_status
         # (a Python stack at a crash in the FMU names these: the step and its read)
