@@ -61,13 +61,13 @@ bench-sweep: $(STAMP)
 	$(PY) -m bench.bench_sweep
 
 fmus: $(STAMP)
-	$(PY) -m fmus.build
-	$(PY) -m fmus.build_fmi3
+	$(PY) -m camt.fmus.build
+	$(PY) -m camt.fmus.build_fmi3
 
 # The paper's study: every scenarios/paper_*.yaml through the co-simulation of the FMUs,
 # figures in the paper's layout, comparison plot and report/README.md.
 paper: $(STAMP)
-	$(PY) -m orchestration.paper --out report
+	$(PY) -m camt.orchestration.studies.paper --out report
 
 # Re-record the golden traces (tests/golden/data) from the code of COMMIT: every shipped
 # scenario through the monolithic backend. The default is 46c2e2d, the last pure-Python

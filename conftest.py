@@ -12,7 +12,7 @@ import pytest
 def project_fmu_dir(tmp_path_factory) -> Path:
     """The project's FMUs (CamtPlant.fmu, ShiftController.fmu), built once per session into
     a temporary folder (a build costs ~10 s); tests read them and never write there."""
-    from orchestration.runner import build_fmus
+    from camt.orchestration.running.runner import build_fmus
 
     out = tmp_path_factory.mktemp("project_fmus")
     build_fmus(out)  # in a child process: no FMU module is imported into the test process

@@ -15,8 +15,13 @@ import statistics
 import time
 
 from bench.timing import Timing
-from controller import ControllerInputs, ControllerParameters, ShiftController, inputs_from_plant
-from controller.stages import STAGE_NAMES
+from camt.controller import (
+    ControllerInputs,
+    ControllerParameters,
+    ShiftController,
+    inputs_from_plant,
+)
+from camt.controller.stages import STAGE_NAMES
 
 H = 1e-4
 REPETITIONS = 7
@@ -25,7 +30,7 @@ WARMUP = 1
 
 def _recorded_shift(params: ControllerParameters) -> list[tuple[float, ControllerInputs]]:
     try:
-        from plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
+        from camt.plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
     except ImportError:
         return [(k * H, ControllerInputs(420.0, 400.0, 33.3, 33.3, 1, 9e-3, 200.0, 0))
                 for k in range(10000)]  # fmt: skip

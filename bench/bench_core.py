@@ -1,5 +1,5 @@
 """The native cores' step costs: in C (bench/core_bench.c against the core libraries of
-camt_native.build) and through the Python bindings (Plant.step / step_array,
+camt.native.build) and through the Python bindings (Plant.step / step_array,
 ShiftController.step / step_array) on the same inputs; the difference is the binding's
 overhead per call. Goals: plant step in gear <= 1 us, controller step <= 0.5 us (in C).
 
@@ -24,7 +24,7 @@ NOTES: list[str] = []
 
 
 def _c_figures() -> dict[str, list[float]]:
-    from camt_native import build
+    from camt.native import build
 
     libs = {c: build.library(c) for c in ("plant", "controller")}
     with tempfile.TemporaryDirectory() as tmp:
@@ -59,8 +59,8 @@ def _per_call_us(fn, calls: int) -> float:
 def _python_figures(plant_inputs, controller_inputs) -> dict[str, float]:
     import numpy as np
 
-    from controller import ControllerInputs, ControllerParameters, ShiftController
-    from plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
+    from camt.controller import ControllerInputs, ControllerParameters, ShiftController
+    from camt.plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
 
     p = PlantParameters()
     init = consistent_initial_state(p, 1, 10.0, 200.0)

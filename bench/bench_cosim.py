@@ -6,7 +6,7 @@ FMUs, its first PREFIX_S seconds (a full 1→2 upshift), so that `make bench` st
 
 * co-simulation: the project's FMUs under this project's master, Gauss–Seidel and Jacobi;
   its real-time factor (simulated time / wall time). The master makes the steps between two
-  stops in C (orchestration/native/segment_loop); the same figures with its Python loop
+  stops in C (orchestration/cosim/native/segment_loop); the same figures with its Python loop
   (one foreign call per FMU step) for comparison;
 * C floor: two trivial C FMUs with the same ports (bench/floor_fmu.c: inputs and
   parameters stored, doStep empty, outputs constant) under the same master and scenario —
@@ -39,10 +39,10 @@ import tarfile
 import tempfile
 from pathlib import Path
 
-from orchestration import master
-from orchestration.runner import ensure_default_fmus, make_slaves
-from orchestration.scenario import REPO, load
-from orchestration.slaves import FmuSlave
+from camt.orchestration.cosim import master
+from camt.orchestration.cosim.slaves import FmuSlave
+from camt.orchestration.running.runner import ensure_default_fmus, make_slaves
+from camt.orchestration.scenario.language import REPO, load
 
 SCENARIO = REPO / "scenarios" / "paper_fig5_td200.yaml"
 PREFIX_S = 1.5  # simulated seconds while the FMUs are pythonfmu FMUs
@@ -78,7 +78,7 @@ def _is_pythonfmu(path: Path) -> bool:
 def _once(scenario, backend="fmu", timed=False, python_loop=False) -> tuple[float, float]:
     """(us per step, us per step outside the slaves (timed) or NaN) of one run.
 
-    The master runs its steps between two stops in C (orchestration/native/segment_loop)
+    The master runs its steps between two stops in C (orchestration/cosim/native/segment_loop)
     unless `python_loop` (or `timed`: timing every call needs the Python loop)."""
     plant, controller = make_slaves(scenario, backend)
     segment_loop = master._segment_loop
@@ -102,9 +102,9 @@ def _stats(samples: list[float]) -> tuple[float, float, float]:
 _BASELINE_SCRIPT = r"""
 import dataclasses, json, os, sys, time
 from pathlib import Path
-from orchestration import master
-from orchestration.runner import make_slaves
-from orchestration.scenario import load
+from camt.orchestration.cosim import master
+from camt.orchestration.running.runner import make_slaves
+from camt.orchestration.scenario.language import load
 job = json.loads(sys.argv[1])
 s = load(job["scenario"])
 n = job["steps"]
@@ -171,7 +171,7 @@ def _external(runner, scenario, repetitions=REPETITIONS) -> tuple[float, float, 
 
 
 def run() -> list[tuple[str, float, str]]:
-    from orchestration import external_masters
+    from camt.orchestration.interop import external_masters
 
     from .floor_fmus import build, build_c
 

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
-from plant.continuous_reference import ReferencePlant
-from plant.scripted_shift import ScriptedShifts
+from camt.plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
+from camt.plant.continuous_reference import ReferencePlant
+from camt.plant.scripted_shift import ScriptedShifts
 
 from .timing import per_call_us
 

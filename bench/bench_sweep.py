@@ -34,7 +34,7 @@ COLD_POINTS = 3  # of those, also with a fresh child each
 _SWEEP_RUN = """
 import json, sys
 from pathlib import Path
-from orchestration.sweep import load_sweep, run_sweep
+from camt.orchestration.studies.sweep import load_sweep, run_sweep
 o = run_sweep(load_sweep(sys.argv[1]), Path(sys.argv[2]), workers=int(sys.argv[3]),
               isolation=sys.argv[4], quiet=True)
 print(json.dumps({"ran": o.ran, "failed": o.failed, "wall_s": o.wall_s, "workers": o.workers}))
@@ -43,9 +43,9 @@ print(json.dumps({"ran": o.ran, "failed": o.failed, "wall_s": o.wall_s, "workers
 
 def per_point() -> dict:
     """Median wall time [s] of a point with each isolation, and isolation's cost."""
-    from orchestration.isolation import close_warm_children
-    from orchestration.runner import ensure_default_fmus
-    from orchestration.sweep import load_sweep, run_point
+    from camt.orchestration.running.runner import ensure_default_fmus
+    from camt.orchestration.safety.isolation import close_warm_children
+    from camt.orchestration.studies.sweep import load_sweep, run_point
 
     sweep = load_sweep(SWEEP)
     ensure_default_fmus(sweep.base, quiet=True)

@@ -56,8 +56,8 @@ class {model}(SafeSlave):
 def build(out: Path) -> dict[str, Path]:
     from pythonfmu.builder import FmuBuilder
 
-    from controller.ports import PORTS as CONTROLLER
-    from plant.ports import PORTS as PLANT
+    from camt.controller.ports import PORTS as CONTROLLER
+    from camt.plant.ports import PORTS as PLANT
 
     out.mkdir(parents=True, exist_ok=True)
     built = {}
@@ -85,9 +85,9 @@ _TYPE_CODE = {"Real": 0, "Integer": 1, "Boolean": 2}
 
 def _ports(role: str):
     if role == "plant":
-        from plant.ports import PORTS
+        from camt.plant.ports import PORTS
     else:
-        from controller.ports import PORTS
+        from camt.controller.ports import PORTS
     return PORTS
 
 

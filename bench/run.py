@@ -53,7 +53,9 @@ def main() -> None:
     out = Path(__file__).with_name("results.json")
     out.write_text(json.dumps(results, indent=2) + "\n")
     print(f"written {out} ({results['bench_wall_s']:.0f} s)")
-    os._exit(0)  # FMUs were loaded: no interpreter teardown (orchestration.slaves.exit_process)
+    os._exit(
+        0
+    )  # FMUs were loaded: no interpreter teardown (camt.orchestration.cosim.slaves.exit_process)
 
 
 if __name__ == "__main__":

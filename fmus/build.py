@@ -6,7 +6,7 @@ component's glue (``fmus/native/<c>_model.c``), compiled into
 ``binaries/linux64/<id>.so`` (-O2 -fPIC, hidden visibility: only the ``fmi2*`` functions are
 exported; linked against libc and libm only). The value-reference table and the
 modelDescription are generated from the port declaration at build time
-(:mod:`fmus.native_codegen`); ``sources/`` holds every C file and header the binary was
+(:mod:`camt.fmus.native_codegen`); ``sources/`` holds every C file and header the binary was
 compiled from (generated headers included), listed in the modelDescription's
 ``SourceFiles`` and in ``sources/buildDescription.xml``, so that another platform compiles it
 (``fmpy.build.build_platform_binary``). Each FMU is checked with `fmpy validate`.
@@ -14,7 +14,7 @@ compiled from (generated headers included), listed in the modelDescription's
 :class:`FmuSpec` still builds a pythonfmu FMU from a Python adapter (the builder a test uses
 for a misbehaving Python controller; a template for users' own Python components).
 
-    python -m fmus.build [--out fmus/build] [--only CamtPlant]
+    python -m camt.fmus.build [--out fmus/build] [--only CamtPlant]
 """
 
 from __future__ import annotations
@@ -31,9 +31,12 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from camt import paths
+
 from . import model_description, native_codegen
 
-ROOT = Path(__file__).resolve().parent.parent
+#: this package's folder (``fmus/`` of a checkout, ``camt/fmus/`` of a wheel)
+FMUS = Path(__file__).resolve().parent
 VERSION = "0.1.0"
 
 
@@ -54,7 +57,7 @@ class FmuSpec:
 
     @property
     def adapter(self) -> Path:
-        return ROOT / "fmus" / f"{self.adapter_module}.py"
+        return FMUS / f"{self.adapter_module}.py"
 
 
 def _stage(spec: FmuSpec, stage: Path) -> Path:
@@ -62,15 +65,15 @@ def _stage(spec: FmuSpec, stage: Path) -> Path:
     package = f"{spec.model}_{spec.package}"
     support = f"{spec.model}_support"
     source = spec.adapter.read_text()
-    source = source.replace("from fmus.slave_support import", f"from {support} import")
-    source = re.sub(rf"\bfrom {spec.package}(\.|\s)", rf"from {package}\1", source)
-    if re.search(rf"\b(import|from) {spec.package}\b", source):
+    source = source.replace("from camt.fmus.slave_support import", f"from {support} import")
+    source = re.sub(rf"\bfrom camt\.{spec.package}(\.|\s)", rf"from {package}\1", source)
+    if re.search(rf"\b(import|from) camt\.{spec.package}\b", source):
         raise RuntimeError(f"{spec.adapter}: an import of {spec.package!r} was not rewritten")
     script = stage / f"{spec.adapter_module}.py"
     script.write_text(source)
-    shutil.copy2(ROOT / "fmus" / "slave_support.py", stage / f"{support}.py")
+    shutil.copy2(FMUS / "slave_support.py", stage / f"{support}.py")
     shutil.copytree(
-        ROOT / "src" / spec.package,
+        paths.package_dir(spec.package),
         stage / package,
         ignore=shutil.ignore_patterns("__pycache__", *spec.exclude),
     )
@@ -126,11 +129,11 @@ def _rewrite_model_description(fmu: Path, ports, spec: FmuSpec) -> None:
 
 
 # ---------------------------------------------------------------------- native FMUs
-NATIVE = ROOT / "fmus" / "native"
+NATIVE = FMUS / "native"
 #: the FMI 2 headers (modelica/Reference-FMUs include/, 2-clause BSD) and the generic layer
 FMI_FILES = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 LAYER_FILES = ("fmi2_functions.c", "model.h")
-#: on top of camt_native's flags: export nothing but what the version script names
+#: on top of camt.native's flags: export nothing but what the version script names
 FMU_CFLAGS = ("-fvisibility=hidden",)
 VERSION_SCRIPT = "{ global: fmi2*; local: *; };\n"
 #: what an unzip date in the archive is (the FMUs are byte-reproducible)
@@ -153,7 +156,7 @@ class NativeFmuSpec:
 
     @property
     def core_dir(self) -> Path:
-        return self.core if self.core is not None else ROOT / "src" / self.component / "native"
+        return self.core if self.core is not None else paths.package_dir(self.component) / "native"
 
     @property
     def codegen_component(self) -> native_codegen.Component:
@@ -182,10 +185,10 @@ SPECS = (
 
 def native_sources(spec: NativeFmuSpec) -> dict[str, bytes]:
     """{file name in sources/: content} of every hand-written file the FMU is compiled from,
-    and the port header camt_native generates (the value-reference table is added by the
+    and the port header camt.native generates (the value-reference table is added by the
     build: it holds the GUID, which is a hash of these)."""
-    from camt_native import build as core_build
-    from camt_native import codegen
+    from camt.native import build as core_build
+    from camt.native import codegen
 
     files: dict[str, bytes] = {}
 
@@ -211,11 +214,11 @@ def native_sources(spec: NativeFmuSpec) -> dict[str, bytes]:
 def source_files() -> list[Path]:
     """Every file the project's FMUs are built from (what makes a built FMU stale): the
     builder, the port declarations and parameter dataclasses, the cores, the FMI layer."""
-    files = [*ROOT.glob("fmus/*.py"), *NATIVE.glob("*.[ch]"), *NATIVE.glob("include/*.h")]
+    files = [*FMUS.glob("*.py"), *NATIVE.glob("*.[ch]"), *NATIVE.glob("include/*.h")]
     for spec in SPECS:
-        files += [*spec.core_dir.glob("*.[ch]"), ROOT / "src" / spec.component / "ports.py",
-                  ROOT / "src" / spec.component / "parameters.py"]  # fmt: skip
-    shared = ROOT / "src" / "native"
+        files += [*spec.core_dir.glob("*.[ch]"), paths.package_dir(spec.component) / "ports.py",
+                  paths.package_dir(spec.component) / "parameters.py"]  # fmt: skip
+    shared = paths.package_dir("native")
     files += [*shared.glob("*.py"), *shared.glob("include/*.h")]
     return sorted({f for f in files if f.is_file()})
 
@@ -227,13 +230,13 @@ def platform_folder() -> tuple[str, str]:
         return "linux64", ".so"
     if system == "Darwin":
         return "darwin64", ".dylib"
-    raise RuntimeError(f"building native FMUs on {system} is not supported by fmus.build "
+    raise RuntimeError(f"building native FMUs on {system} is not supported by camt.fmus.build "
                        "(compile sources/ with the FMU's buildDescription instead)")  # fmt: skip
 
 
 def compile_binary(sources: Path, c_files: list[str], model: str, out: Path) -> Path:
     """Compile `c_files` of the folder `sources` into the FMU binary `out`."""
-    from camt_native import build as core_build
+    from camt.native import build as core_build
 
     cc = core_build.compiler()
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -268,10 +271,10 @@ def build_native(spec: NativeFmuSpec, out: Path) -> Path:
 
 
 def build_driver(tables, out: Path) -> Path:
-    """Build the driver FMU of one scenario (:class:`fmus.driver_codegen.DriverTables`) as
+    """Build the driver FMU of one scenario (:class:`camt.fmus.driver_codegen.DriverTables`) as
     ``out/CamtDriver.fmu``: fmi2_functions.c over driver_model.c, the tables in the generated
     ``camt_driver_fmu.h``. Returns its path."""
-    from camt_native import build as core_build
+    from camt.native import build as core_build
 
     from . import driver_codegen
 
@@ -331,7 +334,7 @@ def validate(fmu: Path) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="build the project's FMUs")
-    parser.add_argument("--out", type=Path, default=ROOT / "fmus" / "build")
+    parser.add_argument("--out", type=Path, default=paths.fmu_dir())
     parser.add_argument("--only", action="append", help="model identifier(s) to build")
     args = parser.parse_args(argv)
     failed = False

@@ -2,10 +2,10 @@
 ``fmus/build/CamtPlant-fmi3.fmu`` and ``fmus/build/ShiftController-fmi3.fmu``.
 
 The same C core, glue and generated value-reference table as the FMI 2 FMUs of
-:mod:`fmus.build` (whose specs, source collection and flags this reuses), with the FMI 3
+:mod:`camt.fmus.build` (whose specs, source collection and flags this reuses), with the FMI 3
 functions written once in ``fmus/native/fmi3_functions.c`` over the same ``model.h``, and
 the modelDescription generated from the same port declaration
-(:mod:`fmus.model_description_fmi3`). The file names end in ``-fmi3`` so that a user sees
+(:mod:`camt.fmus.model_description_fmi3`). The file names end in ``-fmi3`` so that a user sees
 which is which next to ``CamtPlant.fmu`` (FMI 2); the model identifier (and so the binary's
 name, ``binaries/<platform tuple>/CamtPlant.so``) is the component's, as in the FMI 2 FMU.
 
@@ -15,7 +15,7 @@ and ``sources/buildDescription.xml`` (FMI 3's build description: another platfor
 the sources with it, e.g. ``fmpy.build.build_platform_binary``). Each FMU is checked with
 `fmpy validate`.
 
-    python -m fmus.build_fmi3 [--out fmus/build] [--only CamtPlant]
+    python -m camt.fmus.build_fmi3 [--out fmus/build] [--only CamtPlant]
 """
 
 from __future__ import annotations
@@ -28,6 +28,8 @@ import sys
 import tempfile
 import zipfile
 from pathlib import Path
+
+from camt import paths
 
 from . import build, model_description_fmi3, native_codegen
 
@@ -52,7 +54,7 @@ def platform_tuple() -> tuple[str, str]:
         return f"{machine}-linux", ".so"
     if system == "Darwin":
         return f"{machine}-darwin", ".dylib"
-    raise RuntimeError(f"building native FMUs on {system} is not supported by fmus.build_fmi3 "
+    raise RuntimeError(f"building native FMUs on {system} is not supported by camt.fmus.build_fmi3 "
                        "(compile sources/ with the FMU's buildDescription instead)")  # fmt: skip
 
 
@@ -71,8 +73,8 @@ def fmi3_sources(spec: build.NativeFmuSpec) -> dict[str, bytes]:
 
 def compile_binary(sources: Path, c_files: list[str], model: str, out: Path) -> Path:
     """Compile `c_files` of the folder `sources` into the FMU binary `out` (the flags of
-    :func:`fmus.build.compile_binary`; only fmi3* exported)."""
-    from camt_native import build as core_build
+    :func:`camt.fmus.build.compile_binary`; only fmi3* exported)."""
+    from camt.native import build as core_build
 
     cc = core_build.compiler()
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -108,7 +110,7 @@ def build_native(spec: build.NativeFmuSpec, out: Path) -> Path:
 
 def _pack(model: str, sources: dict[str, bytes], c_files: list[str], xml: bytes,
           out: Path) -> Path:  # fmt: skip
-    """Compile and write out/<model>-fmi3.fmu byte-reproducibly (as fmus.build does)."""
+    """Compile and write out/<model>-fmi3.fmu byte-reproducibly (as camt.fmus.build does)."""
     folder, suffix = platform_tuple()
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"camt_{model}_fmi3_") as tmp:
@@ -141,7 +143,7 @@ def build_all(out: Path, only: list[str] | None = None) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="build the FMI 3.0 versions of the FMUs")
-    parser.add_argument("--out", type=Path, default=build.ROOT / "fmus" / "build")
+    parser.add_argument("--out", type=Path, default=paths.fmu_dir())
     parser.add_argument("--only", action="append", help="model identifier(s) to build")
     args = parser.parse_args(argv)
     failed = False

@@ -1,11 +1,11 @@
 """The FMI 3.0 modelDescription of a native FMU, generated from the component's one port
 declaration (``src/plant/ports.py``, ``src/controller/ports.py``) like the FMI 2 one
-(:func:`fmus.native_codegen.model_description_xml`), whose helpers it reuses.
+(:func:`camt.fmus.native_codegen.model_description_xml`), whose helpers it reuses.
 
 Mapping of the declaration onto FMI 3:
 
 - value references are the FMI 2 FMU's (the row of the generated table,
-  :func:`fmus.native_codegen.variables_header`); the independent variable FMI 3 requires,
+  :func:`camt.fmus.native_codegen.variables_header`); the independent variable FMI 3 requires,
   ``time``, gets the value reference one past the table (``fmi3_functions.c`` reads it so);
 - ``Real`` ports are ``<Float64>`` with their unit, ``Integer`` ports ``<Int32>``,
   ``Boolean`` ports ``<Boolean>``; min/max and start as in the FMI 2 description (outputs are
@@ -79,7 +79,7 @@ def model_description_xml(component: native_codegen.Component, guid: str, versio
         description=component.description,
         author="camt-cosim",
         version=version,
-        generationTool="camt-cosim fmus.build_fmi3 (native C core)",
+        generationTool="camt-cosim camt.fmus.build_fmi3 (native C core)",
         variableNamingConvention="flat",
     )
     ET.SubElement(

@@ -1,12 +1,12 @@
 """Build a Python-written FMU (pythonfmu) whose modelDescription says everything.
 
-    .venv/bin/python -m fmus.python_fmu SCRIPT [-d DIR]
+    .venv/bin/python -m camt.fmus.python_fmu SCRIPT [-d DIR]
 
 pythonfmu 0.7.0 writes no units, min/max or descriptions, no `InitialUnknowns` (so `fmpy
 validate` reports a problem) and `Outputs` without `dependencies` (masters then assume an
 algebraic loop). This builds SCRIPT with pythonfmu, unchanged, and completes the
 modelDescription in the archive from the script's own port declaration with the project's
-completion (fmus.model_description, the same code the project's FMUs went through), keeping
+completion (camt.fmus.model_description, the same code the project's FMUs went through), keeping
 pythonfmu's GUID: `camt check-fmu` and `fmpy validate` then report nothing to a script that
 declares the contract's ports.
 
@@ -35,7 +35,7 @@ from . import model_description
 
 
 class DeclaredPort(NamedTuple):
-    """A port record as fmus.model_description.complete reads it."""
+    """A port record as camt.fmus.model_description.complete reads it."""
 
     name: str
     causality: str
@@ -130,19 +130,19 @@ def build(script: Path, out: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m fmus.python_fmu",
+        prog="python -m camt.fmus.python_fmu",
         description="build a pythonfmu FMU with a modelDescription completed from its PORTS",
     )
     parser.add_argument("script", type=Path, help="the Python file defining the Fmi2Slave")
     parser.add_argument("-d", "--dest", type=Path, default=Path("."), help="output folder")
     args = parser.parse_args(argv)
     if not args.script.is_file():
-        print(f"fmus.python_fmu: {args.script}: no such file", file=sys.stderr)
+        print(f"camt.fmus.python_fmu: {args.script}: no such file", file=sys.stderr)
         return 2
     try:
         fmu = build(args.script, args.dest)
     except DeclarationError as exc:
-        print(f"fmus.python_fmu: {exc}", file=sys.stderr)
+        print(f"camt.fmus.python_fmu: {exc}", file=sys.stderr)
         return 2
     print(f"built {fmu}")
     return 0

@@ -21,10 +21,10 @@ import warnings
 
 from pythonfmu.enums import Fmi2Status
 
-from controller import ControllerError, ControllerInputs, initial_outputs
-from controller import ShiftController as Controller
-from controller.ports import PORTS, parameters_from_ports
-from fmus.slave_support import SafeSlave, StepRejectedError, escape_log
+from camt.controller import ControllerError, ControllerInputs, initial_outputs
+from camt.controller import ShiftController as Controller
+from camt.controller.ports import PORTS, parameters_from_ports
+from camt.fmus.slave_support import SafeSlave, StepRejectedError, escape_log
 
 _PARAMETERS = tuple(p.name for p in PORTS if p.causality == "parameter")
 #: relative difference of h from the run's first h accepted as round-off (a master's

@@ -29,8 +29,8 @@ NOT_COMPLETED = " did not complete"
 def _isolation(args, scenario):
     """(isolate?, Limits): --isolate/--no-isolate, else isolated when a limit is given or
     the scenario names a third-party FMU. Raises ScenarioError for a contradiction."""
-    from .isolation import Limits
-    from .scenario import ScenarioError
+    from camt.orchestration.safety.isolation import Limits
+    from camt.orchestration.scenario.language import ScenarioError
 
     given = {"--timeout": args.timeout, "--call-timeout": args.call_timeout,
              "--memory-limit": args.memory_limit}  # fmt: skip
@@ -56,10 +56,10 @@ def _isolation(args, scenario):
 
 
 def _run(args) -> int:
-    from .isolation import IsolatedRunError, run_isolated
-    from .metrics import table
-    from .runner import run_scenario
-    from .scenario import ScenarioError, load
+    from camt.orchestration.metrics.shift import table
+    from camt.orchestration.running.runner import run_scenario
+    from camt.orchestration.safety.isolation import IsolatedRunError, run_isolated
+    from camt.orchestration.scenario.language import ScenarioError, load
 
     try:
         scenario = load(args.scenario)
@@ -113,8 +113,13 @@ def _print_not_completed(metrics: dict, failures: list[str]) -> None:
 
 
 def _validate(args) -> int:
-    from .runner import check_plausible, check_ports, check_signals, ensure_default_fmus
-    from .scenario import ScenarioError, load
+    from camt.orchestration.running.runner import (
+        check_plausible,
+        check_ports,
+        check_signals,
+        ensure_default_fmus,
+    )
+    from camt.orchestration.scenario.language import ScenarioError, load
 
     try:
         scenario = load(args.scenario)
@@ -135,8 +140,8 @@ def _validate(args) -> int:
 
 
 def _compare(args) -> int:
-    from .compare import compare, report
-    from .runner import read_trace
+    from camt.orchestration.running.compare import compare, report
+    from camt.orchestration.running.runner import read_trace
 
     try:
         a, b = read_trace(args.a), read_trace(args.b)
@@ -153,8 +158,8 @@ def _compare(args) -> int:
 
 
 def _convergence(args) -> int:
-    from . import convergence
-    from .scenario import ScenarioError, load
+    from camt.orchestration.scenario.language import ScenarioError, load
+    from camt.orchestration.studies import convergence
 
     try:
         scenario = load(args.scenario)
@@ -183,9 +188,9 @@ def _check_fmu(args) -> int:
     bad port map, scenario or checksum). With --scenario, the role's parameters, port map
     and initial point are the scenario's: "fits" then means `camt validate` and `camt run`
     accept the FMU in that scenario."""
-    from .conformance import check_fmu, read_port_map
-    from .init_probe import initial_point
-    from .scenario import ScenarioError, load
+    from camt.orchestration.interop.conformance import check_fmu, read_port_map
+    from camt.orchestration.interop.init_probe import initial_point
+    from camt.orchestration.scenario.language import ScenarioError, load
 
     if args.sha256 is not None and not re.fullmatch(r"[0-9a-fA-F]{64}", args.sha256):
         print(f"camt check-fmu: --sha256 {args.sha256!r}: expected 64 hex digits", file=sys.stderr)
@@ -201,7 +206,7 @@ def _check_fmu(args) -> int:
         return BAD_INPUT
     point = initial_point(scenario)
     if args.role == "plant":
-        from .runner import plant_parameter_values
+        from camt.orchestration.running.runner import plant_parameter_values
 
         initial = {k: v for k, v in point.items() if k.startswith("initial_")}
         parameters = plant_parameter_values(scenario) if scenario is not None else initial
@@ -219,9 +224,9 @@ def _check_fmu(args) -> int:
 
 
 def _export_ssp(args) -> int:
-    from . import ssp
-    from .runner import check_ports, ensure_default_fmus
-    from .scenario import ScenarioError, load
+    from camt.orchestration.interop import ssp
+    from camt.orchestration.running.runner import check_ports, ensure_default_fmus
+    from camt.orchestration.scenario.language import ScenarioError, load
 
     try:
         scenario = load(args.scenario)
@@ -234,7 +239,7 @@ def _export_ssp(args) -> int:
     problems = ssp.validate(out)
     for p in problems:
         print(f"camt export-ssp: {p}", file=sys.stderr)
-    from .driver_fmu import one_step_late
+    from camt.orchestration.interop.driver_fmu import one_step_late
 
     late = one_step_late(scenario)
     if late:
@@ -249,9 +254,9 @@ def _export_ssp(args) -> int:
 def _export_fmu(args) -> int:
     from fmpy.validation import validate_fmu
 
-    from .container import export_system_fmu
-    from .runner import check_ports, ensure_default_fmus
-    from .scenario import ScenarioError, load
+    from camt.orchestration.interop.container import export_system_fmu
+    from camt.orchestration.running.runner import check_ports, ensure_default_fmus
+    from camt.orchestration.scenario.language import ScenarioError, load
 
     try:
         scenario = load(args.scenario)
@@ -273,8 +278,8 @@ def _export_fmu(args) -> int:
 
 
 def _sweep(args) -> int:
-    from .scenario import ScenarioError
-    from .sweep import load_sweep, run_sweep
+    from camt.orchestration.scenario.language import ScenarioError
+    from camt.orchestration.studies.sweep import load_sweep, run_sweep
 
     out = args.out
     try:
@@ -400,7 +405,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "sweep":
         return _sweep(args)
     if args.command == "fmu-env":
-        from .fmu_env import fmu_environment, render
+        from camt.orchestration.cosim.fmu_env import fmu_environment, render
 
         try:
             print(render(fmu_environment(), args.format))
@@ -409,7 +414,7 @@ def main(argv: list[str] | None = None) -> int:
             return RUN_FAILED
         return OK
     if args.command == "build-fmus":
-        from fmus.build import main as build_main
+        from camt.fmus.build import main as build_main
 
         return build_main([] if args.out is None else ["--out", str(args.out)])
     return BAD_INPUT
@@ -417,7 +422,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def entry() -> None:
     """The `camt` console script: main() and an exit that survives FMU teardown."""
-    from .slaves import exit_process
+    from camt.orchestration.cosim.slaves import exit_process
 
     exit_process(main())
 

@@ -1,6 +1,6 @@
 /* CamtDriver.fmu: the generic model interface (model.h) onto a scenario's driver — the
  * torque-demand and grade tables and the shift requests of camt_driver_fmu.h, generated from
- * the scenario by fmus/driver_codegen.py. The same rules as orchestration/driver.py, on the
+ * the scenario by fmus/driver_codegen.py. The same rules as orchestration/scenario/driver.py, on the
  * same doubles: a table is held outside its range and linear inside (the same bisection and
  * interpolation formula); the request is the latest timed request due by t
  * (at <= t + 1e-12), then each threshold trigger not yet fired whose plant signal is above

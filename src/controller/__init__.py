@@ -1,6 +1,6 @@
 """Shift controller of the clutchless-AMT electric vehicle (no FMI imports).
 
-from controller import ShiftController, ControllerParameters, ControllerInputs
+from camt.controller import ShiftController, ControllerParameters, ControllerInputs
 ctl = ShiftController(ControllerParameters.from_mapping({"t_D": 0.2}))
 out = ctl.step(t, h, ControllerInputs(...))   # applied by the plant over [t, t + h]
 v = ctl.step_array(t, h, inputs_array)         # the same on arrays (a live numpy view)

@@ -1,6 +1,6 @@
 """ctypes binding of the controller core (``src/controller/native``, contract: docs/NATIVE.md).
 
-The library is compiled on first use by :func:`camt_native.build.library` (cached under
+The library is compiled on first use by :func:`camt.native.build.library` (cached under
 ``build/native/``). This module mirrors the POD structs the Python side reads
 (``CamtControllerState``, ``CamtControllerEvent``, the loop gains and states) and checks
 their layout against the library at import; the model itself (``CamtController``) is an
@@ -16,7 +16,8 @@ import struct
 from ctypes import POINTER, c_char, c_char_p, c_double, c_int, c_size_t, c_void_p
 
 import numpy as np
-from camt_native import build, codegen
+
+from camt.native import build, codegen
 
 from .ports import INPUT_PORTS, OUTPUT_PORTS
 

@@ -39,7 +39,7 @@ class Port(NamedTuple):
     variability: str = "continuous"  # "continuous" | "discrete" | "fixed" | "tunable"
     minimum: float | None = None
     maximum: float | None = None
-    #: whether every FMU in this role must have the port (see plant.ports.Port.required): a
+    #: whether every FMU in this role must have the port (see camt.plant.ports.Port.required): a
     #: missing optional output is recorded as absent (NaN), a missing optional input is not
     #: set, and `camt check-fmu` notes either instead of refusing the FMU
     required: bool = True

@@ -135,7 +135,7 @@ class ShiftController:
     # ----------------------------------------------------------------- public state
     @property
     def stage(self) -> int:
-        """Current stage code (see :mod:`controller.stages`)."""
+        """Current stage code (see :mod:`camt.controller.stages`)."""
         return self._model.state.stage
 
     @property

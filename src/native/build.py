@@ -3,7 +3,7 @@
 ``library("plant")`` returns the path of ``libcamt_plant.so`` built from
 ``src/plant/native/*.c`` (and likewise for the controller), compiled with the system C
 compiler (``$CC``, default ``cc``) at -O2 against the headers generated from the port
-declarations (:mod:`camt_native.codegen`) and ``src/native/include``. The result is cached
+declarations (:mod:`camt.native.codegen`) and ``src/native/include``. The result is cached
 under ``build/native/<component>-<hash>/``, keyed by the sources, the generated headers and
 the flags: a fresh clone compiles on first use (a second or so), later imports reuse it.
 Concurrent first uses (sweep workers, test processes) are serialized by a file lock and the
@@ -20,15 +20,20 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from camt import paths
+
 from . import codegen
 
-ROOT = Path(__file__).resolve().parents[2]
-INCLUDE = Path(__file__).resolve().parent / "include"
+HERE = Path(__file__).resolve().parent
+INCLUDE = HERE / "include"
+#: the cores' C sources: ``src/<c>/native`` of a checkout, ``camt/<c>/native`` of a wheel
 SOURCES = {
-    "plant": ROOT / "src" / "plant" / "native",
-    "controller": ROOT / "src" / "controller" / "native",
+    "plant": HERE.parent / "plant" / "native",
+    "controller": HERE.parent / "controller" / "native",
 }
-BUILD = Path(os.environ.get("CAMT_NATIVE_BUILD", ROOT / "build" / "native"))
+BUILD = Path(os.environ.get("CAMT_NATIVE_BUILD", paths.build_dir() / "native"))
+#: the cores a wheel ships, compiled at wheel-build time (setup.py); a checkout has none
+PACKED = HERE / "lib"
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-Wall", "-Wextra", "-Werror", "-D_POSIX_C_SOURCE=200809L")
 
 
@@ -79,6 +84,9 @@ def library(component: str, files: tuple[str, ...] | None = None) -> Path:
     """
     if component not in SOURCES:
         raise ValueError(f"unknown component {component!r}: expected one of {sorted(SOURCES)}")
+    packed = PACKED / f"libcamt_{component}.so"
+    if files is None and packed.is_file() and "CAMT_NATIVE_BUILD" not in os.environ:
+        return packed
     cc = compiler()
     headers = generated_headers((component,))
     target_dir = BUILD / f"{component}-{_digest(component, headers, cc, files)}"

@@ -2,7 +2,7 @@
 
 Typical use::
 
-    from plant import Plant, PlantParameters, PlantInputs, consistent_initial_state
+    from camt.plant import Plant, PlantParameters, PlantInputs, consistent_initial_state
 
     p = PlantParameters()
     init = consistent_initial_state(p, gear=1, vehicle_speed=10.0, motor_torque=200.0)

@@ -2,13 +2,13 @@
 
 One :class:`Core` per plant: the C model struct allocated by ctypes (size from
 ``camt_plant_sizeof``), the parameter struct generated from :class:`PlantParameters`
-(:func:`camt_native.codegen.ctypes_param_struct`), and zero-copy views of the members the
+(:func:`camt.native.codegen.ctypes_param_struct`), and zero-copy views of the members the
 plant reads after every step (the outputs, the event count). Nothing here checks or computes
-physics: the core validates every number; :mod:`plant.plant` keeps the checks only Python can
+physics: the core validates every number; :mod:`camt.plant.plant` keeps the checks only Python can
 make (types).
 
 The library is ``$CAMT_PLANT_LIBRARY`` if set, else ``native/libcamt_plant.so`` next to this
-module if present (a packed copy), else the one :func:`camt_native.build.library` compiles
+module if present (a packed copy), else the one :func:`camt.native.build.library` compiles
 and caches.
 """
 
@@ -122,7 +122,7 @@ def library_path() -> Path:
     packed = Path(__file__).resolve().parent / "native" / "libcamt_plant.so"
     if packed.exists():
         return packed
-    from camt_native import build
+    from camt.native import build
 
     return build.library("plant")
 
@@ -181,7 +181,7 @@ MODEL_SIZE = LIB.camt_plant_sizeof()
 
 
 def _param_class():
-    from camt_native import codegen
+    from camt.native import codegen
 
     return codegen.ctypes_param_struct("plant")
 
@@ -191,7 +191,7 @@ ParamStruct = _param_class()
 
 def param_struct(params) -> ctypes.Structure:
     """The core's parameter struct of a :class:`PlantParameters`."""
-    from camt_native import codegen
+    from camt.native import codegen
 
     return codegen.fill_param_struct(ParamStruct, params)
 

@@ -1,6 +1,6 @@
 """High-accuracy continuous-time reference of the plant (an independent oracle).
 
-The same right-hand sides (:func:`plant.driveline.derivatives`) are integrated with
+The same right-hand sides (:func:`camt.plant.driveline.derivatives`) are integrated with
 `scipy.integrate.solve_ivp` (DOP853, tight tolerances) with
 
 * the road load evaluated continuously from the state (no first-order hold),

@@ -71,7 +71,7 @@ def derivatives(
     """dx/dt of the 14-state model.
 
     Args:
-        x: state (layout of :mod:`plant.state`); in the closed mode ω2 must equal ratio·ω3.
+        x: state (layout of :mod:`camt.plant.state`); in the closed mode ω2 must equal ratio·ω3.
         voltage: motor voltage V [V].
         cone_torque: T_SYN [N·m] (ignored in the closed mode).
         road_torque: T_V [N·m], applied as T_V/2 to each of J5 and J7.

@@ -6,7 +6,7 @@ holds it is V = R I + Ke ω1. Unknowns are the five twists, the rigid accelerati
 equilibrium, torque=None) the current; the conditions are that the derivative of every speed
 equals the common acceleration of its side. Solved as one linear system built from the
 model's own right-hand side (the native core's ``camt_consistent_initial_state``, through
-:mod:`plant._native`; this module keeps the type checks only Python can make).
+:mod:`camt.plant._native`; this module keeps the type checks only Python can make).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The stateful plant: one `step(t, h, inputs)` per communication step.
 
 The step itself is the native core's (``src/plant/native/plant.c`` through
-:mod:`plant._native`): within a step the transmission mode is fixed between events, and
+:mod:`camt.plant._native`): within a step the transmission mode is fixed between events, and
 each mode is integrated exactly (expm of the augmented matrix, Van Loan flow integrals).
 Events — cone contact, cone lock (slip zero with the torque within the static capacity),
 cone slip-out, dog teeth mesh / unmesh, release of a sleeve held by the dog torque, the
@@ -112,7 +112,8 @@ class Plant:
 
     Args:
         params: plant parameters (defaults: PHYSICS.md §4).
-        initial: the initial state, e.g. from :func:`plant.initial_state.consistent_initial_state`;
+        initial: the initial state, e.g. from
+        :func:`camt.plant.initial_state.consistent_initial_state`;
             default: standstill in neutral.
         start_time: time of the initial state [s].
     """
@@ -154,7 +155,7 @@ class Plant:
 
     @property
     def state(self) -> np.ndarray:
-        """Copy of the continuous state (layout of :mod:`plant.state`)."""
+        """Copy of the continuous state (layout of :mod:`camt.plant.state`)."""
         return self._core.x.copy()
 
     @property
@@ -172,7 +173,7 @@ class Plant:
 
     @property
     def output_array(self) -> np.ndarray:
-        """The core's outputs in port order (:data:`plant._native.OUTPUT_NAMES`), a read-only
+        """The core's outputs in port order (:data:`camt.plant._native.OUTPUT_NAMES`), a read-only
         view that the next step overwrites (engaged_gear as an exact float)."""
         return self._core.outputs
 

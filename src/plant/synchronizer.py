@@ -18,12 +18,12 @@ the sleeve holds its position.
 Cone (eq 14 with a direction). Pressed with axial force P the cone transmits
 T_SYN = T_c·sgn(ω2 − i_T ω3), T_c = μ_D R_C P / sin α, so that the slip power is ≥ 0. It locks
 when the slip reaches zero and the torque that holds zero slip (the coupling torque λ of
-:func:`plant.driveline.coupling_torque`) is within the static capacity μ_S R_C P / sin α.
+:func:`camt.plant.driveline.coupling_torque`) is within the static capacity μ_S R_C P / sin α.
 
 The plant steps the sleeve in its native core (``src/plant/native/plant.c``: the same servos,
 regimes, selections and events, with the closed-form motion and event location); this
 module states the rules for the independent continuous reference
-(:mod:`plant.continuous_reference`), which integrates the servo as an ODE.
+(:mod:`camt.plant.continuous_reference`), which integrates the servo as an ODE.
 """
 
 from __future__ import annotations

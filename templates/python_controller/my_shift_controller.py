@@ -3,7 +3,8 @@
 Copy this file, change the class name, the logic in ``do_step`` and, if you add ports or
 parameters, the ``PORTS`` declaration; then build it (from the repository root)::
 
-    .venv/bin/python -m fmus.python_fmu my_shift_controller.py -d out/   # MyShiftController.fmu
+    .venv/bin/python -m camt.fmus.python_fmu my_shift_controller.py -d out/   #
+    MyShiftController.fmu
     .venv/bin/camt check-fmu out/MyShiftController.fmu --role controller  # fits, nothing to say
 
 and name it in a scenario (``controller: {fmu: out/MyShiftController.fmu}``) for
@@ -12,7 +13,7 @@ default for third-party FMUs). A native FMI host needs ``eval "$(camt fmu-env)"`
 (pythonfmu FMUs run inside a Python interpreter).
 
 ``PORTS`` is the one declaration of the FMU's variables: ``__init__`` registers them from it,
-and ``fmus.python_fmu`` completes the modelDescription that pythonfmu writes from it (units,
+and ``camt.fmus.python_fmu`` completes the modelDescription that pythonfmu writes from it (units,
 min/max, descriptions, explicit variability, ``Outputs`` with their dependencies,
 ``InitialUnknowns``), so that ``camt check-fmu`` and ``fmpy validate`` report nothing. The
 FMU itself imports nothing but pythonfmu.

@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import expm
 
-from controller import ControllerInputs, ShiftController
+from camt.controller import ControllerInputs, ShiftController
 
 # Nominal motor and driveline of PHYSICS.md §4
 R, L, KE, KT, C_M, J_M = 0.025, 0.25e-3, 0.5, 0.5, 0.002, 0.06

@@ -11,9 +11,9 @@ from typing import NamedTuple
 
 import pytest
 
-from controller import ControllerParameters, ShiftController, Stage, inputs_from_plant
+from camt.controller import ControllerParameters, ShiftController, Stage, inputs_from_plant
 
-plant_pkg = pytest.importorskip("plant")
+plant_pkg = pytest.importorskip("camt.plant")
 Plant = plant_pkg.Plant
 PlantInputs = plant_pkg.PlantInputs
 PlantParameters = plant_pkg.PlantParameters

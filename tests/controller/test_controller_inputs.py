@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from _controller_plants import MiniDriveline, run
 
-from controller import (
+from camt.controller import (
     ControllerError,
     ControllerInputError,
     ControllerInputs,

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from controller import ControllerParameterError, ControllerParameters, parameter_table
+from camt.controller import ControllerParameterError, ControllerParameters, parameter_table
 
 PLANT_LIKE = dict(
     V_dc=400.0,
@@ -133,7 +133,7 @@ def test_from_plant_names_a_missing_attribute():
 
 
 def test_from_plant_with_the_real_plant_parameters():
-    plant = pytest.importorskip("plant")
+    plant = pytest.importorskip("camt.plant")
     pp = plant.PlantParameters()
     p = ControllerParameters.from_plant(pp)
     assert p.J_m == pytest.approx(pp.J1 + pp.J2, rel=1e-15)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from controller import (
+from camt.controller import (
     INPUT_PORTS,
     OUTPUT_PORTS,
     PARAMETER_PORTS,
@@ -45,8 +45,8 @@ def test_names_and_order_are_pinned():
 
 
 def test_every_parameter_is_a_port_and_round_trips():
-    from controller import ControllerParameters
-    from controller.ports import parameters_from_ports
+    from camt.controller import ControllerParameters
+    from camt.controller.ports import parameters_from_ports
 
     values = {p.name: p.start for p in PARAMETER_PORTS}
     assert parameters_from_ports(values) == ControllerParameters()

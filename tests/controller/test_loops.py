@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from _controller_plants import KE, InertiaLoad, MotorInertia, RLCircuit
 
-from controller import ControllerParameters
-from controller.loops import CurrentLoop, SpeedLoop
-from controller.profiles import speed_reference
+from camt.controller import ControllerParameters
+from camt.controller.loops import CurrentLoop, SpeedLoop
+from camt.controller.profiles import speed_reference
 
 P = ControllerParameters()
 W_C, W_S, ZETA = P.omega_c, P.omega_s, P.zeta

@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 from _controller_plants import MiniDriveline, run
 
-from controller import (
+from camt.controller import (
     ControllerInputError,
     ControllerInputs,
     ControllerParameterError,
@@ -38,7 +38,7 @@ from controller import (
     _native,
     initial_outputs,
 )
-from controller.ports import INPUT_PORTS, OUTPUT_PORTS
+from camt.controller.ports import INPUT_PORTS, OUTPUT_PORTS
 
 ROOT = Path(__file__).resolve().parents[2]
 #: the last commit with the pure-Python controller

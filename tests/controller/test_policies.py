@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller import ControllerParameters, ShiftController, Stage, inputs_from_plant
+from camt.controller import ControllerParameters, ShiftController, Stage, inputs_from_plant
 
-plant_pkg = pytest.importorskip("plant")
+plant_pkg = pytest.importorskip("camt.plant")
 Plant = plant_pkg.Plant
 PlantInputs = plant_pkg.PlantInputs
 PlantParameters = plant_pkg.PlantParameters
@@ -115,9 +115,9 @@ def _scenario(name: str, **controller):
     import warnings
     from pathlib import Path
 
-    from orchestration import master
-    from orchestration.runner import make_slaves
-    from orchestration.scenario import load
+    from camt.orchestration.cosim import master
+    from camt.orchestration.running.runner import make_slaves
+    from camt.orchestration.scenario.language import load
 
     root = Path(__file__).resolve().parents[2]
     scenario = load(root / "scenarios" / f"{name}.yaml")

@@ -7,8 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from controller import PSI_MAX_SLOPE, psi, psi_and_slope, psi_slope
-from controller.profiles import PSI_STEEPEST_S, speed_reference, torque_reinstate, torque_release
+from camt.controller import PSI_MAX_SLOPE, psi, psi_and_slope, psi_slope
+from camt.controller.profiles import (
+    PSI_STEEPEST_S,
+    speed_reference,
+    torque_reinstate,
+    torque_release,
+)
 
 
 def test_endpoints_are_exact():

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from _controller_plants import MiniDriveline, run
 
-from controller import ControllerInputs, ControllerParameters, ShiftController, Stage
-from controller.schedule import scheduled_gear
+from camt.controller import ControllerInputs, ControllerParameters, ShiftController, Stage
+from camt.controller.schedule import scheduled_gear
 
 H = 1e-4
 

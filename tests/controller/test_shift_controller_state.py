@@ -6,13 +6,13 @@ import json
 
 import pytest
 
-from controller import (
+from camt.controller import (
     ControllerInputError,
     ControllerParameters,
     ShiftController,
     inputs_from_plant,
 )
-from plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
+from camt.plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
 
 H = 1e-4
 

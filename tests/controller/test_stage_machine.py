@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from _controller_plants import RATIOS, MiniDriveline, run
 
-from controller import ControllerParameters, ShiftController, Stage
+from camt.controller import ControllerParameters, ShiftController, Stage
 
 H = 1e-4
 P = ControllerParameters()

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from controller import ControllerInputs, ControllerParameters, ShiftController
+from camt.controller import ControllerInputs, ControllerParameters, ShiftController
 
 H = 1e-4
 

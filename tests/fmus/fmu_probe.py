@@ -189,7 +189,8 @@ if __name__ == "__main__":
         spec = json.load(f)
     print(json.dumps(run(spec)), flush=True)
     # Leave without the interpreter's teardown, as every host of this project does
-    # (orchestration.slaves.exit_process): pythonfmu binaries sporadically corrupt the heap
+    # (camt.orchestration.cosim.slaves.exit_process): pythonfmu binaries sporadically corrupt the
+    # heap
     # while an interpreter finalizes, after all work is done ("corrupted double-linked list",
     # SIGABRT: 2 of the probes of one fresh-clone test run, 0 of 105 repeated probes). A crash
     # before the result is printed still fails the test.

@@ -1,5 +1,5 @@
 /* A minimal native FMI 2.0 co-simulation host: dlopen the plant and the controller FMU
- * (extracted folders), couple them Jacobi-style (orchestration/master.py "jacobi" with the
+ * (extracted folders), couple them Jacobi-style (orchestration/cosim/master.py "jacobi" with the
  * "exchange" initialization: at t_k read every output, set every input, step both from t_k)
  * and write the trace as CSV (time, plant outputs, controller outputs, torque_demand,
  * gear_request, road_grade). Inputs of one FMU named like an output of the other are
@@ -208,7 +208,7 @@ typedef struct {
     int request;
 } Driver;
 
-static int gear_request(Driver *d, double t) { /* orchestration/driver.py, timed requests */
+static int gear_request(Driver *d, double t) { /* orchestration/scenario/driver.py, timed requests */
     for (int k = 0; k < d->n_shifts; k++)
         if (d->shift_at[k] <= t + 1e-12) d->request = d->shift_gear[k];
     return d->request;

@@ -210,7 +210,7 @@ typedef struct {
     int request;
 } Driver;
 
-static int gear_request(Driver *d, double t) { /* orchestration/driver.py, timed requests */
+static int gear_request(Driver *d, double t) { /* orchestration/scenario/driver.py, timed requests */
     for (int k = 0; k < d->n_shifts; k++)
         if (d->shift_at[k] <= t + 1e-12) d->request = d->shift_gear[k];
     return d->request;

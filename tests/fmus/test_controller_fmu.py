@@ -9,11 +9,16 @@ import zipfile
 
 import pytest
 
+from camt.controller import (
+    ControllerInputs,
+    ControllerParameters,
+    ShiftController,
+    inputs_from_plant,
+)
+from camt.controller.ports import INPUT_PORTS, OUTPUT_PORTS, PORTS
+from camt.fmus.build import validate
+from camt.plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
 from conftest import run_probe
-from controller import ControllerInputs, ControllerParameters, ShiftController, inputs_from_plant
-from controller.ports import INPUT_PORTS, OUTPUT_PORTS, PORTS
-from fmus.build import validate
-from plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
 
 pytestmark = pytest.mark.integration
 

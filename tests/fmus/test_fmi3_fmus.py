@@ -1,5 +1,5 @@
 """The FMI 3.0 FMUs (issue 17 item 1): CamtPlant-fmi3.fmu and ShiftController-fmi3.fmu built
-by `python -m fmus.build_fmi3` from the same cores and port declarations as the FMI 2 FMUs.
+by `python -m camt.fmus.build_fmi3` from the same cores and port declarations as the FMI 2 FMUs.
 
 fmpy validates them; their binaries export only fmi3* (every function of fmi3Functions.h,
 which fmpy loads) and need nothing beyond libc/libm; the modelDescription carries the FMI 2
@@ -43,7 +43,7 @@ def fmi3_dir(tmp_path_factory, request) -> Path:
     """Both FMI 3 FMUs, built in a child process (as the FMI 2 ones are) while the FMI 2
     FMUs the comparisons need are built."""
     out = tmp_path_factory.mktemp("fmi3")
-    proc = subprocess.Popen([sys.executable, "-m", "fmus.build_fmi3", "--out", str(out)],
+    proc = subprocess.Popen([sys.executable, "-m", "camt.fmus.build_fmi3", "--out", str(out)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)  # fmt: skip
     request.getfixturevalue("fmu_dir")
@@ -280,7 +280,7 @@ class Slave:
         self.fmu.freeInstance()
 
 
-def _gear_request(t: float) -> int:  # orchestration/driver.py: a timed request
+def _gear_request(t: float) -> int:  # orchestration/scenario/driver.py: a timed request
     return 2 if t + 1e-12 >= SHIFT_AT else 0
 
 
@@ -290,7 +290,7 @@ def _driver(t: float) -> dict[str, float]:
 
 def cosimulate(plant_fmu: Path, controller_fmu: Path, tmp: Path, stop: float = STOP) -> dict:
     """The 1→2 upshift, Jacobi (both FMUs get the other's outputs of the last point, then
-    both step), as tests/fmus/native_host.c and orchestration/master.py "jacobi" do."""
+    both step), as tests/fmus/native_host.c and orchestration/cosim/master.py "jacobi" do."""
     plant = Slave(plant_fmu, "plant", tmp)
     controller = Slave(controller_fmu, "controller", tmp)
     n = round(stop / H)

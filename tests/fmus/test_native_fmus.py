@@ -106,7 +106,7 @@ def test_c_host_without_environment_shifts_and_equals_camt_run(host_trace, fmu_d
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    from orchestration.runner import read_trace
+    from camt.orchestration.running.runner import read_trace
 
     camt_trace = read_trace(tmp_path / "out" / "traces.csv")
     compared = 0

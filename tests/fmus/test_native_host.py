@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
+from camt.plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
 
 pytestmark = pytest.mark.integration
 

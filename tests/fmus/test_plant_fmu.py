@@ -10,11 +10,11 @@ import zipfile
 import numpy as np
 import pytest
 
+from camt.fmus.build import validate
+from camt.plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
+from camt.plant.ports import INPUT_PORTS, OUTPUT_PORTS, PORTS
+from camt.plant.scripted_shift import ScriptedShifts
 from conftest import run_probe
-from fmus.build import validate
-from plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
-from plant.ports import INPUT_PORTS, OUTPUT_PORTS, PORTS
-from plant.scripted_shift import ScriptedShifts
 
 pytestmark = pytest.mark.integration
 
@@ -27,9 +27,9 @@ def _core_initial_state(params: PlantParameters, gear=1, speed=10.0, torque=200.
     """The initial state the FMU starts from: the core's consistent initial state, solved in
     C (plant.consistent_initial_state, in numpy, agrees to round-off: <= 6e-16 in the
     twists), as the Python component's initial state."""
-    from plant import _native
-    from plant.plant import PlantInitialState
-    from plant.synchronizer import SleeveState
+    from camt.plant import _native
+    from camt.plant.plant import PlantInitialState
+    from camt.plant.synchronizer import SleeveState
 
     status, c = _native.consistent_initial_state(params, gear, speed, torque, 0.0, None)
     assert status == 0, c
@@ -199,7 +199,7 @@ def test_failed_initialization_is_an_error_with_the_cores_message(plant_fmu, tmp
 
 def test_input_ports_match_plant_inputs():
     assert tuple(p.name for p in INPUT_PORTS) == PlantInputs._fields
-    from plant import PlantOutputs
+    from camt.plant import PlantOutputs
 
     assert ("time", *OUT) == PlantOutputs._fields
 
@@ -207,9 +207,9 @@ def test_input_ports_match_plant_inputs():
 def test_docs_port_tables_are_generated_from_the_declarations():
     from pathlib import Path
 
-    from fmus.port_table import render
+    from camt.fmus.port_table import render
 
     committed = Path(__file__).resolve().parents[2] / "docs" / "PORTS.md"
     assert committed.read_text() == render(), (
-        "regenerate: python -m fmus.port_table > docs/PORTS.md"
+        "regenerate: python -m camt.fmus.port_table > docs/PORTS.md"
     )

@@ -11,8 +11,8 @@ import math
 
 from pythonfmu.enums import Fmi2Status
 
-from fmus.slave_support import ERROR, STEP_COMPLETE, TERMINATED, SafeSlave, escape_log
-from plant.ports import Port
+from camt.fmus.slave_support import ERROR, STEP_COMPLETE, TERMINATED, SafeSlave, escape_log
+from camt.plant.ports import Port
 
 
 class _Exploding(SafeSlave):

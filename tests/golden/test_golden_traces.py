@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration.runner import simulate
-from orchestration.scenario import load
+from camt.orchestration.running.runner import simulate
+from camt.orchestration.scenario.language import load
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -92,6 +92,6 @@ def test_scenario_reproduces_its_golden_trace(golden):
 
 
 def _signals():
-    from orchestration import master
+    from camt.orchestration.cosim import master
 
     return master.SIGNALS

@@ -28,11 +28,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration import master
-from orchestration.container import export_system_fmu
-from orchestration.runner import ensure_default_fmus, make_slaves, plant_parameter_values
-from orchestration.scenario import load
-from orchestration.ssp import CONNECTIONS
+from camt.orchestration.cosim import master
+from camt.orchestration.interop.container import export_system_fmu
+from camt.orchestration.interop.ssp import CONNECTIONS
+from camt.orchestration.running.runner import (
+    ensure_default_fmus,
+    make_slaves,
+    plant_parameter_values,
+)
+from camt.orchestration.scenario.language import load
 
 pytestmark = pytest.mark.integration
 
@@ -100,8 +104,8 @@ def test_system_fmu_is_valid_and_has_the_system_ports(system_fmu):
     assert by_causality["input"] == list(master.EXTERNAL)
     assert by_causality["output"] == [*master.PLANT_OUT, *master.CTL_OUT]
     # every parameter of both components is a parameter of the system
-    from controller.ports import PARAMETER_PORTS as CONTROLLER_PARAMETERS
-    from plant.ports import PARAMETER_PORTS as PLANT_PARAMETERS
+    from camt.controller.ports import PARAMETER_PORTS as CONTROLLER_PARAMETERS
+    from camt.plant.ports import PARAMETER_PORTS as PLANT_PARAMETERS
 
     assert by_causality["parameter"] == [
         *(f"plant.{p.name}" for p in PLANT_PARAMETERS),
@@ -186,7 +190,7 @@ def test_fmutool_container_of_plant_and_controller_matches_the_cosimulation(
 
 
 def test_export_fmu_command(tmp_path, capsys):
-    from orchestration.cli import main
+    from camt.orchestration.cli import main
 
     out = tmp_path / "System.fmu"
     assert main(["export-fmu", str(SCENARIO), "-o", str(out)]) == 0

@@ -1,6 +1,6 @@
 """fmu-manipulation-toolbox as a second checker: `fmutool -input X.fmu -check` finds nothing
 in any FMU the project builds — the plant and the controller (`make fmus`; their FMI 3 builds,
-`python -m fmus.build_fmi3`), a scenario's driver (orchestration/driver_fmu.py) and the
+`python -m camt.fmus.build_fmi3`), a scenario's driver (orchestration/interop/driver_fmu.py) and the
 one-file system FMU (`camt export-fmu`)."""
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from orchestration import driver_fmu
-from orchestration.container import export_system_fmu
-from orchestration.runner import ensure_default_fmus
-from orchestration.scenario import load
+from camt.orchestration.interop import driver_fmu
+from camt.orchestration.interop.container import export_system_fmu
+from camt.orchestration.running.runner import ensure_default_fmus
+from camt.orchestration.scenario.language import load
 
 pytestmark = pytest.mark.integration
 
@@ -27,7 +27,7 @@ def fmus(tmp_path_factory):
     scenario = load(UP_DOWN)
     ensure_default_fmus(scenario, quiet=True)
     out = tmp_path_factory.mktemp("fmus")
-    fmi3 = subprocess.run([sys.executable, "-m", "fmus.build_fmi3", "--out", str(out)],
+    fmi3 = subprocess.run([sys.executable, "-m", "camt.fmus.build_fmi3", "--out", str(out)],
                           capture_output=True, text=True, timeout=300)  # fmt: skip
     assert fmi3.returncode == 0, fmi3.stdout + fmi3.stderr
     return {

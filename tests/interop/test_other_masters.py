@@ -12,7 +12,7 @@ first step differs (0 V for 0.1 ms).
 Each master does its own time arithmetic (Ecos: a running sum of h; libcosim: integer
 nanoseconds); the controller FMU puts t back on its sample grid, so a stage boundary that
 falls on a whole number of steps is decided the same way under each of them
-(orchestration/external_masters.py). Before it did, Ecos began the engage stage of the 1→2
+(orchestration/interop/external_masters.py). Before it did, Ecos began the engage stage of the 1→2
 upshift one step late (1e-2 relative from 0.69 s on) — a comparison that stopped at 0.4 s,
 before the engage stage, did not see it."""
 
@@ -24,9 +24,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration import external_masters, master
-from orchestration.runner import ensure_default_fmus, make_slaves
-from orchestration.scenario import load
+from camt.orchestration.cosim import master
+from camt.orchestration.interop import external_masters
+from camt.orchestration.running.runner import ensure_default_fmus, make_slaves
+from camt.orchestration.scenario.language import load
 
 pytestmark = pytest.mark.integration
 

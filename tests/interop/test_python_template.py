@@ -1,5 +1,5 @@
 """The Python controller template builds with the documented command (pythonfmu through the
-project's modelDescription completion, fmus.python_fmu), fits the contract with nothing to
+project's modelDescription completion, camt.fmus.python_fmu), fits the contract with nothing to
 report — `camt check-fmu` and `fmpy validate` alike — and shifts the project's plant."""
 
 from __future__ import annotations
@@ -12,11 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from fmus.python_fmu import DeclarationError, build
-from orchestration.cli import main
-from orchestration.conformance import check_fmu
-from orchestration.init_probe import initial_point
-from orchestration.runner import read_trace
+from camt.fmus.python_fmu import DeclarationError, build
+from camt.orchestration.cli import main
+from camt.orchestration.interop.conformance import check_fmu
+from camt.orchestration.interop.init_probe import initial_point
+from camt.orchestration.running.runner import read_trace
 
 pytestmark = pytest.mark.integration
 
@@ -29,7 +29,7 @@ def template_fmu(tmp_path_factory) -> Path:
     script = TEMPLATE / "my_shift_controller.py"
     # the documented command (templates/python_controller/README.md)
     proc = subprocess.run(
-        [sys.executable, "-m", "fmus.python_fmu", str(script), "-d", str(out)],
+        [sys.executable, "-m", "camt.fmus.python_fmu", str(script), "-d", str(out)],
         capture_output=True,
         text=True,
     )

@@ -4,7 +4,7 @@ run plant, controller and the scenario's driver FMU with the archive's parameter
 their traces equal `camt run` with `coupling: jacobi` over a whole 1→2 upshift and 2→1
 downshift with tabulated torque demand and grade (tests/interop/scenarios/up_down.yaml).
 
-What each tool does with the archive's parameter sets (orchestration/ssp.py): libcosim
+What each tool does with the archive's parameter sets (orchestration/interop/ssp.py): libcosim
 applies each component's first set by default; Ecos applies the sets named on its command
 line (`--parameterSet scenario`) or in `init(parameter_set=...)`; fmu-manipulation-toolbox
 2.0 reads no ParameterBindings and exposes no ports from an SSP whose connections are all
@@ -26,11 +26,15 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from orchestration import master
-from orchestration.cli import main
-from orchestration.runner import ensure_default_fmus, make_slaves, plant_parameter_values
-from orchestration.scenario import load
-from orchestration.ssp import PARAMETER_SET
+from camt.orchestration.cli import main
+from camt.orchestration.cosim import master
+from camt.orchestration.interop.ssp import PARAMETER_SET
+from camt.orchestration.running.runner import (
+    ensure_default_fmus,
+    make_slaves,
+    plant_parameter_values,
+)
+from camt.orchestration.scenario.language import load
 
 pytestmark = pytest.mark.integration
 
@@ -164,7 +168,7 @@ def test_libcosim_runs_the_archive(scenario, ours, archive):
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimObserver import CosimObserver
 
-    from orchestration.external_masters import quiet_libcosim
+    from camt.orchestration.interop.external_masters import quiet_libcosim
 
     quiet_libcosim()
     n = scenario.n_steps

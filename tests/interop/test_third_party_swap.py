@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration.cli import main
-from orchestration.conformance import check_fmu
-from orchestration.init_probe import initial_point
-from orchestration.runner import read_trace
-from plant.ports import OUTPUT_PORTS as PLANT_OUTPUTS
+from camt.orchestration.cli import main
+from camt.orchestration.interop.conformance import check_fmu
+from camt.orchestration.interop.init_probe import initial_point
+from camt.orchestration.running.runner import read_trace
+from camt.plant.ports import OUTPUT_PORTS as PLANT_OUTPUTS
 
 pytestmark = pytest.mark.integration
 
@@ -38,7 +38,7 @@ OPTIONAL_PLANT_OUTPUTS = [p.name for p in PLANT_OUTPUTS if not p.required]
 
 
 def _build(script: str, out: Path) -> Path:
-    """Plain pythonfmu, as the third party would (not fmus.python_fmu)."""
+    """Plain pythonfmu, as the third party would (not camt.fmus.python_fmu)."""
     path = str(HERE / "third_party" / script)
     build = f"FmuBuilder.build_FMU({path!r}, dest={str(out)!r})"
     code = f"from pythonfmu.builder import FmuBuilder; {build}"

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from orchestration.cli import main
-from orchestration.conformance import check_fmu
-from orchestration.runner import ensure_default_fmus
-from orchestration.scenario import DEFAULT_FMUS, load
+from camt.orchestration.cli import main
+from camt.orchestration.interop.conformance import check_fmu
+from camt.orchestration.running.runner import ensure_default_fmus
+from camt.orchestration.scenario.language import DEFAULT_FMUS, load
 
 pytestmark = pytest.mark.integration
 
@@ -110,8 +110,8 @@ def test_a_port_map_key_that_is_no_contract_port_names_the_closest(tmp_path, cap
 
 
 def test_a_scenario_port_map_may_be_a_file_next_to_it(tmp_path):
-    from orchestration.runner import check_ports
-    from orchestration.scenario import ScenarioError
+    from camt.orchestration.running.runner import check_ports
+    from camt.orchestration.scenario.language import ScenarioError
 
     (tmp_path / "maps").mkdir()
     (tmp_path / "maps" / "plant.yaml").write_text("motor_speed: motor_speed\n")
@@ -151,7 +151,7 @@ def _scenario(tmp_path, extra: str):
 
 
 def test_the_report_gives_the_checksum_and_can_require_one(capsys):
-    from orchestration.fmu_archive import sha256
+    from camt.orchestration.safety.fmu_archive import sha256
 
     path = DEFAULT_FMUS["plant"]
     actual = sha256(path)
@@ -171,9 +171,9 @@ def test_the_report_gives_the_checksum_and_can_require_one(capsys):
 
 
 def test_a_scenario_can_require_the_fmus_checksum(tmp_path):
-    from orchestration.fmu_archive import sha256
-    from orchestration.runner import check_ports
-    from orchestration.scenario import ScenarioError
+    from camt.orchestration.running.runner import check_ports
+    from camt.orchestration.safety.fmu_archive import sha256
+    from camt.orchestration.scenario.language import ScenarioError
 
     path = DEFAULT_FMUS["plant"]
     check_ports(_scenario(tmp_path, f"plant: {{fmu: {path}, sha256: {sha256(path)}}}\n"))
@@ -196,8 +196,8 @@ def test_a_scenario_can_require_the_fmus_checksum(tmp_path):
 )  # fmt: skip
 def test_parameter_values_must_fit_the_fmu_variable_type(tmp_path, extra, where, message):
     """FmuSlave converts with float(), int(), bool(): a wrong kind is refused, not converted."""
-    from orchestration.runner import check_ports
-    from orchestration.scenario import ScenarioError
+    from camt.orchestration.running.runner import check_ports
+    from camt.orchestration.scenario.language import ScenarioError
 
     scenario = _scenario(tmp_path, extra)
     if where is None:

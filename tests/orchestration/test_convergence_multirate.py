@@ -9,10 +9,10 @@ import json
 import numpy as np
 import pytest
 
-from orchestration import master
-from orchestration.cli import main
-from orchestration.runner import make_slaves
-from orchestration.scenario import load
+from camt.orchestration.cli import main
+from camt.orchestration.cosim import master
+from camt.orchestration.running.runner import make_slaves
+from camt.orchestration.scenario.language import load
 
 pytestmark = pytest.mark.integration
 

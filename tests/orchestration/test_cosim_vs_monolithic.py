@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration import master
-from orchestration.compare import compare
-from orchestration.runner import ensure_default_fmus, make_slaves
-from orchestration.scenario import load
+from camt.orchestration.cosim import master
+from camt.orchestration.running.compare import compare
+from camt.orchestration.running.runner import ensure_default_fmus, make_slaves
+from camt.orchestration.scenario.language import load
 
 pytestmark = pytest.mark.integration
 

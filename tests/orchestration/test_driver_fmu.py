@@ -1,4 +1,4 @@
-"""CamtDriver.fmu follows orchestration.driver.Driver on the same doubles: after
+"""CamtDriver.fmu follows camt.orchestration.scenario.driver.Driver on the same doubles: after
 fmi2DoStep(t_k, h) its outputs are the driver's values at t_k+1 from the plant signals set
 before the step, in initialization mode its values at t0. Checked on a scenario with every
 kind of input: torque-demand table, timed requests (two at the same time: the later one in
@@ -9,10 +9,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestration import driver_fmu
-from orchestration.driver import Driver
-from orchestration.master import PLANT_OUT
-from orchestration.scenario import load
+from camt.orchestration.cosim.master import PLANT_OUT
+from camt.orchestration.interop import driver_fmu
+from camt.orchestration.scenario.driver import Driver
+from camt.orchestration.scenario.language import load
 
 pytestmark = pytest.mark.integration
 

@@ -1,4 +1,5 @@
-"""The energy account check of a run (orchestration.energy_check): run only when the plant
+"""The energy account check of a run (camt.orchestration.metrics.energy_check): run only when the
+plant
 has the account; a fake account that misses is caught."""
 
 from __future__ import annotations
@@ -6,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestration.energy_check import ACCOUNT, RELATIVE_TOLERANCE, energy_balance
+from camt.orchestration.metrics.energy_check import ACCOUNT, RELATIVE_TOLERANCE, energy_balance
 
 
 def _columns(miss_J: float = 0.0) -> dict[str, np.ndarray]:

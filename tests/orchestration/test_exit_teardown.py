@@ -1,5 +1,6 @@
 """With only the project's native FMUs loaded, `camt` exits through the interpreter's normal
-teardown; the exit without teardown (orchestration.slaves.exit_process) is kept for processes
+teardown; the exit without teardown (camt.orchestration.cosim.slaves.exit_process) is kept for
+processes
 that loaded a Python-written FMU."""
 
 from __future__ import annotations
@@ -19,8 +20,8 @@ TEMPLATE = ROOT / "templates" / "python_controller" / "my_shift_controller.py"
 _CHILD = """
 import atexit, sys
 atexit.register(lambda: print("normal teardown", flush=True))
-from orchestration.slaves import exit_process, python_fmus_were_loaded
-from orchestration.cli import main
+from camt.orchestration.cosim.slaves import exit_process, python_fmus_were_loaded
+from camt.orchestration.cli import main
 code = main(sys.argv[1:])
 print("python FMU loaded:", python_fmus_were_loaded(), flush=True)
 exit_process(code)

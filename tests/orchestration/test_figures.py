@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestration import master
-from orchestration.plots import speeds_accel_jerk
-from orchestration.sweep_report import PARETO_RTOL, pareto_front
+from camt.orchestration.cosim import master
+from camt.orchestration.running.plots import speeds_accel_jerk
+from camt.orchestration.studies.sweep_report import PARETO_RTOL, pareto_front
 
 
 def _columns(n: int = 400) -> dict[str, np.ndarray]:
@@ -27,7 +27,7 @@ def _columns(n: int = 400) -> dict[str, np.ndarray]:
 def test_full_layout_adds_torque_and_gear_panels_and_paper_layout_stays(tmp_path):
     from matplotlib.image import imread
 
-    from plant import PlantParameters
+    from camt.plant import PlantParameters
 
     full = speeds_accel_jerk(_columns(), PlantParameters(), tmp_path / "full.png", "t")
     paper = speeds_accel_jerk(
@@ -39,7 +39,7 @@ def test_full_layout_adds_torque_and_gear_panels_and_paper_layout_stays(tmp_path
 
 
 def test_absent_optional_signals_are_drawn_as_absent_not_zero(tmp_path):
-    from plant import PlantParameters
+    from camt.plant import PlantParameters
 
     cols = _columns()
     cols["dog_torque"][:] = np.nan  # an optional output the plant FMU lacks

@@ -1,4 +1,5 @@
-"""Process isolation (orchestration.isolation): an FMU that segfaults, aborts, hangs or blows
+"""Process isolation (camt.orchestration.safety.isolation): an FMU that segfaults, aborts, hangs or
+blows
 up its memory becomes a typed error in the parent, with the FMU, the call, the time and the
 log tail; the rows before the fault are on disk; no child process or temporary folder is left;
 the parent runs the next scenario as if nothing happened.
@@ -21,19 +22,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration import master
-from orchestration.cli import main
-from orchestration.isolation import (
+from camt.orchestration.cli import main
+from camt.orchestration.cosim import master
+from camt.orchestration.cosim.slaves import SlaveError
+from camt.orchestration.running.runner import read_trace, run_scenario
+from camt.orchestration.safety.isolation import (
     FmuCrashedError,
     FmuHangError,
     FmuMemoryError,
     Limits,
     run_isolated,
 )
-from orchestration.runner import read_trace, run_scenario
-from orchestration.scenario import REPO, load
-from orchestration.slaves import SlaveError
-from orchestration.sweep import run_point
+from camt.orchestration.scenario.language import load
+from camt.orchestration.studies.sweep import run_point
+
+REPO = Path(__file__).resolve().parents[2]
 
 pytestmark = pytest.mark.integration
 
@@ -77,7 +80,7 @@ BUILD = """
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from fmus.build import FmuSpec, build
+from camt.fmus.build import FmuSpec, build
 
 @dataclass(frozen=True)
 class Spec(FmuSpec):
@@ -311,7 +314,7 @@ def test_a_warm_child_runs_sweep_points_in_turn_and_is_replaced_after_a_crash(
     results of a fresh child; a point that crashes takes its child down, the next point gets
     a new one and the same results as before; the environment is the parent's at each point
     (the fault is armed after the child started)."""
-    from orchestration import isolation
+    from camt.orchestration.safety import isolation
 
     native = tmp_path / "native.yaml"  # the project's own FMUs: the child is kept
     native.write_text(
@@ -366,8 +369,8 @@ def test_each_fault_is_contained_in_a_warm_child(scenario_file, monkeypatch, cle
     """The faults of the suite above, in a warm child (what a sweep point runs in): the same
     typed error, naming the FMU, the call and the time, with the rows before the fault; the
     child is replaced (a SlaveError it survived included), nothing is left behind."""
-    from orchestration import isolation
-    from orchestration.isolation import simulate_isolated
+    from camt.orchestration.safety import isolation
+    from camt.orchestration.safety.isolation import simulate_isolated
 
     _fault(monkeypatch, kind)
     result = simulate_isolated(load(scenario_file), limits=limits)

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from orchestration.cli import main
-from orchestration.runner import read_trace
+from camt.orchestration.cli import main
+from camt.orchestration.running.runner import read_trace
 
 pytestmark = pytest.mark.integration
 

@@ -6,8 +6,8 @@ import textwrap
 
 import pytest
 
-from orchestration.cli import main
-from orchestration.scenario import ScenarioError, load
+from camt.orchestration.cli import main
+from camt.orchestration.scenario.language import ScenarioError, load
 
 GOOD = """\
 name: t
@@ -113,7 +113,7 @@ def test_parameters_and_signals_are_checked_before_running(tmp_path, capsys):
 
 
 def test_wrong_role_fmu_names_the_missing_port(tmp_path, capsys):
-    from orchestration.scenario import DEFAULT_FMUS
+    from camt.orchestration.scenario.language import DEFAULT_FMUS
 
     path = _write(tmp_path, GOOD + f"plant: {{fmu: {DEFAULT_FMUS['controller']}}}\n")
     assert main(["validate", str(path)]) == 2

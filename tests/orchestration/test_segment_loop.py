@@ -1,4 +1,4 @@
-"""The master's C segment loop (orchestration/native/segment_loop.c) is its Python loop.
+"""The master's C segment loop (orchestration/cosim/native/segment_loop.c) is its Python loop.
 
 The steps between two stops run in one foreign call, for the monolithic backend's in-process
 cores and for the native FMUs; every test here runs the same scenario twice, once with the C
@@ -16,10 +16,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration import master, runner
-from orchestration.native import segment_loop
-from orchestration.scenario import load
-from orchestration.slaves import SlaveError
+from camt.orchestration.cosim import master
+from camt.orchestration.cosim.native import segment_loop
+from camt.orchestration.cosim.slaves import SlaveError
+from camt.orchestration.running import runner
+from camt.orchestration.scenario.language import load
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

@@ -10,13 +10,13 @@ import math
 import numpy as np
 import pytest
 
-from orchestration.cli import main
-from orchestration.comfort import wd_analog_response, weighted_acceleration
-from orchestration.master import SIGNALS
-from orchestration.master import run as master_run
-from orchestration.metrics import SETTLE_FRACTION, SETTLE_MIN, lowpass_10hz
-from orchestration.runner import read_trace
-from plant.energy import FLOWS
+from camt.orchestration.cli import main
+from camt.orchestration.cosim.master import SIGNALS
+from camt.orchestration.cosim.master import run as master_run
+from camt.orchestration.metrics.comfort import wd_analog_response, weighted_acceleration
+from camt.orchestration.metrics.shift import SETTLE_FRACTION, SETTLE_MIN, lowpass_10hz
+from camt.orchestration.running.runner import read_trace
+from camt.plant.energy import FLOWS
 
 pytestmark = pytest.mark.integration
 
@@ -225,7 +225,7 @@ def test_force_runs_and_records_the_problem(tmp_path, capsys):
 
 
 def test_grade_percent_is_atan_of_rise_over_run(tmp_path):
-    from orchestration.scenario import load
+    from camt.orchestration.scenario.language import load
 
     text = RINGING.replace("record:", "road: {grade_percent: 5.0}\nrecord:")
     assert load(_scenario(tmp_path, text)).grade == math.atan(0.05)
@@ -239,9 +239,9 @@ def test_friction_work_is_the_plants_exact_account(tmp_path):
     """The cone's friction work of a shift is the difference of the plant's cumulative
     account over the window (replayed from the recorded inputs, bit-identical), not a sampled
     integral: the cone acts for less than a step here, and the samples see none of it."""
-    from orchestration.replay import replay_plant
-    from orchestration.runner import make_slaves
-    from orchestration.scenario import load
+    from camt.orchestration.metrics.replay import replay_plant
+    from camt.orchestration.running.runner import make_slaves
+    from camt.orchestration.scenario.language import load
 
     path = _scenario(tmp_path, RINGING)
     s = load(path)
@@ -269,10 +269,10 @@ def test_friction_work_is_the_plants_exact_account(tmp_path):
 def test_a_metric_whose_signal_is_absent_is_null_with_the_reason(tmp_path):
     """A third party's FMUs may lack optional outputs (NaN columns, issue 19 item 1): the
     figures that need them are null with the reason, the others are computed."""
-    from orchestration.metrics import shift_metrics
-    from orchestration.runner import make_slaves
-    from orchestration.scenario import load
-    from plant import PlantParameters
+    from camt.orchestration.metrics.shift import shift_metrics
+    from camt.orchestration.running.runner import make_slaves
+    from camt.orchestration.scenario.language import load
+    from camt.plant import PlantParameters
 
     s = load(_scenario(tmp_path, RINGING))
     result = master_run(s, *make_slaves(s, "monolithic"))

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestration.cli import main
-from orchestration.ssp import validate
+from camt.orchestration.cli import main
+from camt.orchestration.interop.ssp import validate
 
 pytestmark = pytest.mark.integration
 

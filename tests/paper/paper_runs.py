@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from orchestration.runner import plant_parameter_values, run_scenario
-from orchestration.scenario import load
+from camt.orchestration.running.runner import plant_parameter_values, run_scenario
+from camt.orchestration.scenario.language import load
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -45,7 +45,7 @@ class Runs:
     def _run(self, path: Path):
         key = str(path)
         if key not in self._cache:
-            from plant.ports import parameters_from_ports
+            from camt.plant.ports import parameters_from_ports
 
             scenario = load(path)
             outcome = run_scenario(

@@ -7,7 +7,11 @@ import itertools
 
 import pytest
 
-from orchestration.paper import slow_release_jerk, sync_energy_bound, unsynchronized_energy
+from camt.orchestration.studies.paper import (
+    slow_release_jerk,
+    sync_energy_bound,
+    unsynchronized_energy,
+)
 
 
 def only_shift(metrics: dict) -> dict:
@@ -42,7 +46,7 @@ def test_speed_phase_files_differ_only_in_t_speed():
     (and their names)."""
     from paper_runs import SCENARIOS
 
-    from orchestration.scenario import load
+    from camt.orchestration.scenario.language import load
 
     loaded = [load(SCENARIOS / f"paper_speedphase_{ms}ms.yaml") for ms in (50, 200, 400)]
     assert [s.controller.parameters["t_speed"] for s in loaded] == [0.05, 0.2, 0.4]

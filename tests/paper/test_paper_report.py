@@ -1,11 +1,12 @@
-"""Smoke test of `make paper`'s code (orchestration.paper) on a tiny, shortened subset."""
+"""Smoke test of `make paper`'s code (camt.orchestration.studies.paper) on a tiny, shortened
+subset."""
 
 from __future__ import annotations
 
 import pytest
 from paper_runs import single_upshift_yaml
 
-from orchestration import paper
+from camt.orchestration.studies import paper
 
 
 @pytest.fixture(scope="module")

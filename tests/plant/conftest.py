@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from plant_runs import Run, run_scripted
 
-from plant import PlantParameters
+from camt.plant import PlantParameters
 
 
 @pytest.fixture(scope="session")

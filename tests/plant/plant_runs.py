@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
-from plant.scripted_shift import ScriptedShifts
+from camt.plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
+from camt.plant.scripted_shift import ScriptedShifts
 
 H = 1e-4  # the co-simulation communication step the issue specifies [s]
 SAMPLE = 10  # the scripted driver samples every 10 plant steps (1 ms)

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from plant_runs import run_scripted
 
-from plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
+from camt.plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
 
 H = 1e-4
 FORCE = PlantParameters(engagement_model=1.0)
@@ -264,7 +264,7 @@ def test_force_model_agrees_with_the_scipy_reference(u0_deg):
     slip through contact, cone, lock, ring, the pass with the cone (slip-out), the tips and
     whatever δ decides there, up to the engaged sleeve sticking. Measured: event times within
     1.4e-9 s, driveline states within 1e-9 of their scale (the sleeve's RK4 grid of 10 µs)."""
-    from plant.continuous_reference import ForceReferencePlant
+    from camt.plant.continuous_reference import ForceReferencePlant
 
     p = PlantParameters(engagement_model=1.0, dog_angle_initial=math.radians(u0_deg))
     i = p.total_ratio(2)
@@ -290,7 +290,7 @@ def test_pull_out_agrees_with_the_scipy_reference(torque, fraction):
     and returns to the detent; at 0.9 of the force that holds |λ| it waits for λ to fall
     and then slides out against the flank friction. Measured: event times within 5e-10 s,
     states within 5e-10 of their scale."""
-    from plant.continuous_reference import ForceReferencePlant
+    from camt.plant.continuous_reference import ForceReferencePlant
 
     p = FORCE
     init = consistent_initial_state(p, 1, 8.0, torque)

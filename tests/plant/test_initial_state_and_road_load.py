@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from plant import (
+from camt.plant import (
     ParameterError,
     Plant,
     PlantInitialState,
@@ -17,7 +17,7 @@ from plant import (
     driveline,
     road_load,
 )
-from plant.state import N_STATES, W1, W2, W3, W4, W5, W6, W7
+from camt.plant.state import N_STATES, W1, W2, W3, W4, W5, W6, W7
 
 H = 1e-4
 

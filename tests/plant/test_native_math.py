@@ -33,8 +33,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.linalg
-from camt_native import build, codegen
 from scipy.linalg._matfuncs_expm import pick_pade_structure
+
+from camt.native import build, codegen
 
 HERE = Path(__file__).resolve().parent
 GOLDEN = json.loads((HERE / "data" / "native_math_golden.json").read_text())

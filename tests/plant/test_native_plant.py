@@ -1,6 +1,6 @@
-"""The plant core (src/plant/native/plant.c) and its binding (plant._native).
+"""The plant core (src/plant/native/plant.c) and its binding (camt.plant._native).
 
-The binding exposes every port of plant.ports in declaration order; the core's parameter
+The binding exposes every port of camt.plant.ports in declaration order; the core's parameter
 check is the dataclass's (same ranges, same messages); the core's step validation gives the
 Python implementation's messages; save/restore and step_array agree with step bit for bit;
 and, when the pure-Python checkout is at hand, a scripted shift sequence matches the
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from plant import (
+from camt.plant import (
     ParameterError,
     Plant,
     PlantInputError,

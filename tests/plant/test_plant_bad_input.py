@@ -7,7 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from plant import Plant, PlantInputError, PlantInputs, PlantParameters, consistent_initial_state
+from camt.plant import (
+    Plant,
+    PlantInputError,
+    PlantInputs,
+    PlantParameters,
+    consistent_initial_state,
+)
 
 H = 1e-4
 
@@ -77,7 +83,7 @@ def test_time_within_round_off_of_the_grid_is_accepted(plant):
 
 
 def test_initial_state_must_be_finite():
-    from plant import PlantInitialState, SleeveState
+    from camt.plant import PlantInitialState, SleeveState
 
     state = np.zeros(14)
     state[3] = math.nan
@@ -119,7 +125,7 @@ def test_set_state_rejects_garbage():
 
 
 def test_coupled_state_must_satisfy_the_gear_constraint():
-    from plant import PlantInitialState
+    from camt.plant import PlantInitialState
 
     p = PlantParameters()
     init = consistent_initial_state(p, 1, 10.0, 0.0)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from plant_runs import H, run_scripted
 
-from plant import (
+from camt.plant import (
     Plant,
     PlantInputError,
     PlantInputs,
@@ -17,7 +17,7 @@ from plant import (
     energy,
     road_load,
 )
-from plant.state import PHI1, PHI2, PHI3, PHI4, PHI5, W2, W3, W4, W5, W6, W7
+from camt.plant.state import PHI1, PHI2, PHI3, PHI4, PHI5, W2, W3, W4, W5, W6, W7
 
 
 # ---------------------------------------------------------------- 1–3 energy

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from plant import ParameterError, PlantParameters, parameter_table
+from camt.plant import ParameterError, PlantParameters, parameter_table
 
 
 def test_defaults_are_physics_section_4():

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from plant_runs import SAMPLE, H
 
-from plant.continuous_reference import ReferencePlant
+from camt.plant.continuous_reference import ReferencePlant
 
 
 @pytest.fixture(scope="module")
@@ -96,9 +96,9 @@ def test_slip_reversal_keeps_the_cone_opposing_the_slip(params):
     at zero slip the holding torque (~35 N·m) exceeds the static capacity (21 N·m), the lock
     is refused and the slip reverses — and the cone torque must follow it (never feed energy
     into the driveline), then lock and slip out as in the reference."""
-    from plant import Plant, PlantInitialState, PlantInputs, SleeveState
-    from plant.energy import FLOWS
-    from plant.state import PHI1, W1, W2, W3, W4, W5, W6, W7
+    from camt.plant import Plant, PlantInitialState, PlantInputs, SleeveState
+    from camt.plant.energy import FLOWS
+    from camt.plant.state import PHI1, W1, W2, W3, W4, W5, W6, W7
 
     p = params
     i = p.total_ratio(2)
@@ -131,7 +131,7 @@ def test_low_speed_coast_down_in_the_tanh_region(params):
     """Neutral coast from 0.05 m/s: the rolling resistance's tanh is steep here; the road
     load's first-order hold must follow the continuous law (a zero-order hold misses by
     ~2e-6 m/s)."""
-    from plant import Plant, PlantInputs, consistent_initial_state
+    from camt.plant import Plant, PlantInputs, consistent_initial_state
 
     init = consistent_initial_state(params, 0, 0.05, 0.0, motor_speed=0.0)
     plant = Plant(params, init)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
-from plant.synchronizer import SleeveModel, SleeveServo, free_fly_frequency
+from camt.plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
+from camt.plant.synchronizer import SleeveModel, SleeveServo, free_fly_frequency
 
 H = 1e-4
 

@@ -8,8 +8,9 @@ RaisingController.fmu (pythonfmu) raises. A *trial* runs one fault in one *mode*
 
     cli             `camt run` as a child process (isolated: the scenario names non-default FMUs)
     cli-no-isolate  `camt run --no-isolate` (non-crash faults only)
-    isolated        orchestration.isolation.run_isolated in this process
-    inprocess       orchestration.runner.run_scenario in this process (non-crash faults only)
+    isolated        camt.orchestration.safety.isolation.run_isolated in this process
+    inprocess       camt.orchestration.running.runner.run_scenario in this process (non-crash faults
+    only)
 
 and scores it on five criteria (None: does not apply):
 
@@ -219,7 +220,7 @@ def build_fmus(out: Path) -> Fmus:
         sys.path.remove(str(HERE))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, "-m", "fmus.build", "--out", str(out), "--only", "CamtPlant"]
+    cmd = [sys.executable, "-m", "camt.fmus.build", "--out", str(out), "--only", "CamtPlant"]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
     if proc.returncode != 0:
         raise RuntimeError(f"building CamtPlant.fmu failed:\n{proc.stdout}{proc.stderr}")
@@ -527,7 +528,7 @@ def _environment(values: dict[str, str]):
 
 
 def limits(fault: Fault):
-    from orchestration.isolation import Limits
+    from camt.orchestration.safety.isolation import Limits
 
     return Limits(wall_s=60.0, call_s=fault.call_s, memory_mb=fault.memory_mb)
 
@@ -596,8 +597,9 @@ def _run_cli(trial: Trial, scenario: Path, out: Path, env: dict[str, str]) -> No
 
 
 def _run_here(trial: Trial, scenario: Path, out: Path, env: dict[str, str], tag: str) -> None:
-    from orchestration import runner, slaves
-    from orchestration.scenario import load
+    from camt.orchestration.cosim import slaves
+    from camt.orchestration.running import runner
+    from camt.orchestration.scenario.language import load
 
     fault = trial.fault
     before = known_processes()
@@ -606,7 +608,7 @@ def _run_here(trial: Trial, scenario: Path, out: Path, env: dict[str, str], tag:
         try:
             s = load(scenario)
             if trial.mode == "isolated":
-                from orchestration.isolation import run_isolated
+                from camt.orchestration.safety.isolation import run_isolated
 
                 outcome = run_isolated(s, out, quiet=True, plot=False, limits=limits(fault))
             else:
@@ -633,15 +635,15 @@ def _run_here(trial: Trial, scenario: Path, out: Path, env: dict[str, str], tag:
 
 def normal_run(fmus: Fmus, work: Path, isolated: bool):
     """A run without a fault in this process (after the faults: the parent still works)."""
-    from orchestration import runner
-    from orchestration.scenario import load
+    from camt.orchestration.running import runner
+    from camt.orchestration.scenario.language import load
 
     work.mkdir(parents=True, exist_ok=True)
     scenario = load(write_scenario(fmus, NO_FAULT, work))
     env = _fault_env(NO_FAULT, work / "calls.txt", work, uuid.uuid4().hex)
     with _environment(env):
         if isolated:
-            from orchestration.isolation import run_isolated
+            from camt.orchestration.safety.isolation import run_isolated
 
             return run_isolated(
                 scenario, work / "out", quiet=True, plot=False, limits=limits(NO_FAULT)
@@ -682,6 +684,6 @@ def main(argv: list[str]) -> int:
 
 if __name__ == "__main__":
     sys.path.insert(0, str(REPO))
-    from orchestration.slaves import exit_process
+    from camt.orchestration.cosim.slaves import exit_process
 
     exit_process(main(sys.argv[1:]))

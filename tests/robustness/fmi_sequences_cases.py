@@ -178,7 +178,7 @@ def _fmu_dir() -> Path:
     if named:
         return Path(named)
     if not _BUILT:
-        from orchestration.runner import build_fmus
+        from camt.orchestration.running.runner import build_fmus
 
         out = Path(tempfile.mkdtemp(prefix="camt-fmi-seq-"))
         build_fmus(out)

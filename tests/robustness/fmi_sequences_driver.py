@@ -1,7 +1,7 @@
 """The FMI side of the call-sequence tests: the project's FMUs under fmpy's FMU2Slave.
 
 One extraction per FMU file and process, shared by every instance, made by
-orchestration.slaves (its safe extraction, removed at exit). Every call goes through
+camt.orchestration.cosim.slaves (its safe extraction, removed at exit). Every call goes through
 :meth:`Instance.call`, which returns the FMI status (never raises for one), the value and
 the log messages the call produced, each with the status it was logged with; anything else
 than an FMICallException out of fmpy would be a broken binding and is passed on.
@@ -105,7 +105,7 @@ class Session:
     def __init__(self, path: Path) -> None:
         from fmpy import read_model_description
 
-        from orchestration import slaves
+        from camt.orchestration.cosim import slaves
 
         self.path = Path(path)
         self.md = read_model_description(str(self.path))

@@ -64,7 +64,7 @@ def fault_fmus(tmp_path_factory):
 
 
 def test_the_fault_fmus_fit_the_controller_contract(fault_fmus):
-    from orchestration.conformance import check_fmu
+    from camt.orchestration.interop.conformance import check_fmu
 
     report = check_fmu(fault_fmus.fault, "controller")
     assert report.ok and not report.findings, report.text()  # not even a warning
@@ -114,7 +114,7 @@ def test_the_fault_fmu_records_calls_after_fatal(fault_fmus, tmp_path, monkeypat
 
 def test_the_scoring_catches_what_is_not_contained(tmp_path):
     """Each criterion fails on the wrong answer (the harness cannot pass by construction)."""
-    from orchestration.slaves import SlaveError
+    from camt.orchestration.cosim.slaves import SlaveError
 
     fault = BY_ID["DoStep-Fatal"]
     right = SlaveError("controller", "doStep", 0.02, "Fatal", "status 4")

@@ -51,7 +51,8 @@ Why a child process: a crash — the very thing these tests look for — would k
 every other result of `make test`. So the hypothesis tests run in a fresh
 `pytest tests/robustness/fmi_sequences_cases.py` with the same hypothesis profile; this test
 reports its failures (with hypothesis's falsifying sequence) and a crash as a signal. In the
-child the FMUs are extracted once per file through orchestration.slaves (which removes the
+child the FMUs are extracted once per file through camt.orchestration.cosim.slaves (which removes
+the
 extractions at exit). BLAS runs single-threaded there.
 
     make test    # profile "fast": 60 sequences per FMU, derandomized (same cases every run)

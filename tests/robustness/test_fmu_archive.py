@@ -1,6 +1,7 @@
 """FMU archives: hand-made malicious zips are refused, naming the entry; real FMUs pass.
 
-Each limit and refusal of orchestration.fmu_archive has a zip made to hit it (zip bombs per
+Each limit and refusal of camt.orchestration.safety.fmu_archive has a zip made to hit it (zip bombs
+per
 entry, over the archive, with overlapping entries; entry counts; paths leaving the folder;
 symlinks and device files; duplicates; encryption; other compression methods; sizes that
 lie), then the property: any bytes give an Inspection or an FmuArchiveError, never another
@@ -22,8 +23,8 @@ import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from orchestration import fmu_archive
-from orchestration.fmu_archive import ArchiveLimits, FmuArchiveError, extract, inspect
+from camt.orchestration.safety import fmu_archive
+from camt.orchestration.safety.fmu_archive import ArchiveLimits, FmuArchiveError, extract, inspect
 
 MD = ("modelDescription.xml", b"<fmiModelDescription/>")
 
@@ -255,7 +256,7 @@ def test_the_projects_fmus_are_accepted_and_extracted_exactly(built, tmp_path, m
 
 def test_the_slaves_extract_through_the_safe_path(tmp_path):
     """FmuSlave's extraction (slaves._extracted) refuses what fmu_archive refuses."""
-    from orchestration.slaves import _extracted
+    from camt.orchestration.cosim.slaves import _extracted
 
     evil = _write(tmp_path, _zip([MD, ("../evil.so", b"x")]))
     with pytest.raises(FmuArchiveError, match=r"'\.\.' in the path"):

@@ -1,6 +1,7 @@
 """Fuzzing `check_fmu` and the scenario port check with mutated FMUs.
 
-`orchestration.conformance.check_fmu` (behind `camt check-fmu` and runner.check_ports) must
+`camt.orchestration.interop.conformance.check_fmu` (behind `camt check-fmu` and runner.check_ports)
+must
 be total: for any file it returns a Report — errors included — and never raises; the
 scenario port check turns every error into one ScenarioError; `camt check-fmu` exits 0, 1
 or 2 with a message, never a traceback.
@@ -28,12 +29,12 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from lxml import etree
 
-from orchestration.cli import main
-from orchestration.conformance import Report, check_fmu
-from orchestration.fmu_archive import ArchiveLimits
-from orchestration.runner import check_ports
-from orchestration.scenario import ScenarioError, load
-from plant.ports import PORTS as PLANT_PORTS
+from camt.orchestration.cli import main
+from camt.orchestration.interop.conformance import Report, check_fmu
+from camt.orchestration.running.runner import check_ports
+from camt.orchestration.safety.fmu_archive import ArchiveLimits
+from camt.orchestration.scenario.language import ScenarioError, load
+from camt.plant.ports import PORTS as PLANT_PORTS
 
 pytestmark = pytest.mark.integration
 

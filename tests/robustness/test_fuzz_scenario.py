@@ -1,6 +1,7 @@
 """Fuzzing the scenario and sweep loaders: any file yields a valid object or one ScenarioError.
 
-`orchestration.scenario.load` (and `orchestration.sweep.load_sweep`) must be total: whatever
+`camt.orchestration.scenario.language.load` (and `camt.orchestration.studies.sweep.load_sweep`) must
+be total: whatever
 the bytes, the result is a Scenario (Sweep) or a ScenarioError whose message is non-empty and
 names the file — never a TypeError, KeyError, RecursionError, a yaml error or a hang.
 
@@ -26,8 +27,8 @@ from fuzz_counts import report_cases
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from orchestration.scenario import Scenario, ScenarioError, load
-from orchestration.sweep import Sweep, load_sweep
+from camt.orchestration.scenario.language import Scenario, ScenarioError, load
+from camt.orchestration.studies.sweep import Sweep, load_sweep
 
 CASES: Counter = Counter()
 
@@ -492,7 +493,8 @@ def sweep_documents(draw) -> dict:
 
 
 def _sweep_safe(value) -> bool:
-    """Values the sweep fuzzing may put anywhere. A known limitation of orchestration/sweep.py
+    """Values the sweep fuzzing may put anywhere. A known limitation of
+    orchestration/studies/sweep.py
     (not this module's to fix) is kept out: sample sizes are not bounded (a grid of three
     ranges with n = 10**4 each is 10**12 points: MemoryError)."""
     return not isinstance(value, int) or isinstance(value, bool) or abs(value) < 50

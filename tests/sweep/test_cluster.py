@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestration.sweep import load_sweep, point_id
+from camt.orchestration.studies.sweep import load_sweep, point_id
 
 pytestmark = pytest.mark.integration
 
@@ -118,7 +118,7 @@ def test_a_sweep_on_an_existing_cluster_survives_a_dying_worker(tmp_path):
             time.sleep(0.5)
 
         sweep = subprocess.Popen(
-            [sys.executable, "-m", "orchestration.cli", "sweep", str(sweep_file), "--out",
+            [sys.executable, "-m", "camt.orchestration.cli", "sweep", str(sweep_file), "--out",
              str(out), "--scheduler", address],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, env=env,
         )  # fmt: skip

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration.cli import main
-from orchestration.scenario import ScenarioError
-from orchestration.sweep import (
+from camt.orchestration.cli import main
+from camt.orchestration.scenario.language import ScenarioError
+from camt.orchestration.studies.sweep import (
     apply,
     lhs_unit,
     load_sweep,
@@ -23,7 +23,7 @@ from orchestration.sweep import (
     run_points_locally,
     run_sweep,
 )
-from orchestration.sweep_report import pareto_front, ranks, spearman
+from camt.orchestration.studies.sweep_report import pareto_front, ranks, spearman
 
 # a short single-shift scenario: 1→2 at 0.05 s with 50 ms stages, 6000 steps
 BASE = """\

@@ -25,7 +25,7 @@ GUID = "{6d7c1f0e-camt-fault-controller-0001}"
 
 
 def _ports():
-    from controller.ports import INPUT_PORTS, OUTPUT_PORTS
+    from camt.controller.ports import INPUT_PORTS, OUTPUT_PORTS
 
     return (*INPUT_PORTS, *OUTPUT_PORTS)
 
