@@ -21,7 +21,7 @@ setup: $(STAMP)
 DEBIAN_NEEDS = $(if $(shell command -v cc),,gcc libc6-dev) \
 	$(if $(shell command -v valgrind),,valgrind) \
 	$(if $(shell ldconfig -p | grep libtbb.so.12),,libtbb12)
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
 	@if [ -n "$(strip $(DEBIAN_NEEDS))" ]; then \
 		if [ "$$(id -u)" = 0 ]; then \
 			apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(DEBIAN_NEEDS); \

@@ -314,9 +314,50 @@ def _sweep(args) -> int:
     return RUN_FAILED if o.failed else OK
 
 
+def _version_text() -> str:
+    """`camt --version`: the package's version and where it runs from."""
+    import camt
+    from camt import paths
+
+    where = paths.checkout() or paths.PACKAGE
+    return f"camt-cosim {camt.__version__} ({where})"
+
+
+def _init(args) -> int:
+    from camt.orchestration.running.starter import StarterError, init_project
+
+    try:
+        written = init_project(args.folder, force=args.force)
+    except (StarterError, OSError) as exc:
+        print(f"camt init: {exc}", file=sys.stderr)
+        return BAD_INPUT
+    print(f"wrote {', '.join(str(f) for f in written)}")
+    print(f"next: cd {args.folder} && camt run upshift.yaml --out out/upshift")
+    return OK
+
+
+def _fmus(args) -> int:
+    from camt.orchestration.running.starter import StarterError, copy_fmus
+
+    try:
+        copied = copy_fmus(args.out)
+    except (StarterError, OSError, RuntimeError) as exc:
+        print(f"camt fmus: {exc}", file=sys.stderr)
+        return RUN_FAILED
+    for fmu in copied:
+        print(f"wrote {fmu}")
+    return OK
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="camt", description="clutchless-AMT co-simulation")
+    parser.add_argument("--version", action="version", version=_version_text())
     sub = parser.add_subparsers(dest="command", required=True)
+    init = sub.add_parser("init", help="write a starter project (a scenario, a sweep, a README)")
+    init.add_argument("folder", type=Path)
+    init.add_argument("--force", action="store_true", help="overwrite the starter files")
+    fmus = sub.add_parser("fmus", help="copy the project's FMUs (FMI 2.0 and 3.0) into a folder")
+    fmus.add_argument("--out", type=Path, required=True)
     run = sub.add_parser("run", help="run a scenario (co-simulation or monolithic reference)")
     run.add_argument("scenario", type=Path)
     run.add_argument("--out", type=Path, default=None, help="output folder (default out/NAME)")
@@ -390,6 +431,10 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.command == "run":
         return _run(args)
+    if args.command == "init":
+        return _init(args)
+    if args.command == "fmus":
+        return _fmus(args)
     if args.command == "validate":
         return _validate(args)
     if args.command == "compare":

@@ -12,6 +12,7 @@ import hashlib
 import json
 import math
 import platform
+import subprocess
 import sys
 import time
 import warnings
@@ -21,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+import camt
+from camt import paths
 from camt.orchestration.cosim import master
 from camt.orchestration.cosim.slaves import (
     FmuSlave,
@@ -34,7 +37,7 @@ from camt.orchestration.metrics.replay import controller_events, plant_accounts
 from camt.orchestration.metrics.shift import jsonable, shift_metrics
 from camt.orchestration.scenario.language import DEFAULT_FMUS, Scenario, ScenarioError
 
-VERSION = "0.1.0"
+VERSION = camt.__version__
 
 
 @dataclass
@@ -159,23 +162,50 @@ def ensure_default_fmus(scenario: Scenario, quiet: bool) -> None:
     """(Re)build the project's FMUs when a scenario uses them and they are missing or older
     than their sources, so that a run never uses a stale packed copy."""
     used = [c for c in (scenario.plant, scenario.controller) if c.default_fmu]
-    if not used:
-        return
+    if used and _stale([c.fmu for c in used]):
+        _build_default_fmus(DEFAULT_FMUS["plant"].parent, quiet)
+
+
+#: the FMI 3.0 builds of the project's FMUs, next to the FMI 2.0 ones (`make fmus`)
+FMI3_NAMES = ("CamtPlant-fmi3.fmu", "ShiftController-fmi3.fmu")
+
+
+def ensure_fmus_built(quiet: bool) -> Path:
+    """The folder of the project's FMUs, FMI 2.0 and FMI 3.0, each (re)built first when
+    missing or stale (`camt fmus`)."""
+    folder = DEFAULT_FMUS["plant"].parent
+    if _stale(list(DEFAULT_FMUS.values())):
+        _build_default_fmus(folder, quiet)
+    if _stale([folder / name for name in FMI3_NAMES]):
+        proc = subprocess.run([sys.executable, "-m", "camt.fmus.build_fmi3", "--out", str(folder)],
+                              capture_output=True, text=True)  # fmt: skip
+        if proc.returncode != 0:
+            raise RuntimeError(f"building the FMI 3.0 FMUs failed:\n{proc.stdout}{proc.stderr}")
+    return folder
+
+
+def _stale(fmus: list[Path]) -> bool:
+    """Whether any of the project's `fmus` must be built: missing, or — in a checkout, where
+    the sources change — older than the newest source. An installed package's FMUs were
+    built with the wheel from the sources it carries, and are never stale."""
+    if not all(f.is_file() for f in fmus):
+        return True
+    if paths.checkout() is None:
+        return False
     newest = _sources_mtime()
-    if all(c.fmu.exists() and c.fmu.stat().st_mtime >= newest for c in used):
-        return
+    return any(f.stat().st_mtime < newest for f in fmus)
+
+
+def _build_default_fmus(folder: Path, quiet: bool) -> None:
     if not quiet:
-        print(
-            "building the default FMUs (missing or older than their sources) ...", file=sys.stderr
-        )
-    build_fmus(DEFAULT_FMUS["plant"].parent)
+        print(f"building the default FMUs into {folder} (missing or older than their sources) ...",
+              file=sys.stderr)  # fmt: skip
+    build_fmus(folder)
 
 
 def build_fmus(out: Path) -> None:
     """`python -m camt.fmus.build --out OUT` in a child process: the builder imports and
     instantiates the adapters, which must not leave FMU modules in this (host) process."""
-    import subprocess
-
     proc = subprocess.run(
         [sys.executable, "-m", "camt.fmus.build", "--out", str(out)], capture_output=True, text=True
     )

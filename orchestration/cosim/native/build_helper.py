@@ -1,7 +1,8 @@
 """Compile and load one of the master's C helpers (fmu_exchange.c, segment_loop.c).
 
 ``load(source, stem)`` compiles ``orchestration/cosim/native/<source>`` with the system C compiler
-at first use, with the flags of the native cores (camt.native.build), into
+at first use (an installed wheel ships it compiled, in camt/native/lib/), with the flags of
+the native cores (camt.native.build), into
 ``build/native/<stem>-<hash>/libcamt_<stem>.so``, keyed by the source, the compiler and the
 flags; concurrent first uses are serialized by a file lock and the library is moved into
 place atomically. It returns the loaded ctypes.CDLL, or None when no C compiler is available
@@ -25,6 +26,10 @@ HERE = Path(__file__).resolve().parent
 def path(source: str, stem: str) -> Path | None:
     """The compiled helper's path (compiling it if needed), or None."""
     from camt.native import build
+
+    packed = build.PACKED / f"libcamt_{stem}.so"  # compiled into a wheel (setup.py)
+    if packed.is_file() and "CAMT_NATIVE_BUILD" not in os.environ:
+        return packed
 
     try:
         cc = build.compiler()
