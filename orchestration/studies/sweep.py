@@ -1,9 +1,9 @@
 """`camt sweep`: design sweeps — many independent co-simulations of one base scenario on Dask.
 
 A sweep file (schema in scenarios/README.md, "Sweeps") names a base scenario, the parameters
-to vary (lists, ranges on a grid, or a Latin-hypercube sample with a seed), the shift metrics
-to collect and optional constraints. Every point is the base scenario with the point's values
-applied, run as its own task on Dask distributed: a `LocalCluster` of single-threaded process
+to vary (lists, ranges on a grid, or a Latin-hypercube or Sobol sample with a seed), the shift
+metrics to collect and optional constraints. Every point is the base scenario with the point's
+values applied, run as its own task on Dask distributed: a `LocalCluster` of single-threaded process
 workers by default, or an existing cluster (`--scheduler tcp://host:port`).
 
 Results go to `DIR/results.csv`, one row per point, appended and flushed as each point
@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 from distributed.diagnostics.plugin import WorkerPlugin
+from scipy.stats import qmc
 
 from camt.orchestration.scenario.language import (
     Scenario,
@@ -44,6 +45,7 @@ from camt.orchestration.scenario.language import (
     read_yaml,
     refuse_ambiguous,
 )
+from camt.orchestration.studies.sweep_results import read_results
 
 # ---------------------------------------------------------------------- addresses
 #: scenario fields a sweep parameter can address (besides controller.* and plant.*)
@@ -135,7 +137,7 @@ class Sweep:
     path: Path
     sha256: str
     base: Scenario
-    method: str  # "grid" or "lhs"
+    method: str  # "grid", "lhs" or "sobol"
     seed: int | None
     parameters: tuple[Parameter, ...]
     metrics: tuple[str, ...]
@@ -176,10 +178,17 @@ def load_sweep(path: str | Path) -> Sweep:
     if isinstance(sample_raw, str):
         sample_raw = {"method": sample_raw}
     sample = _Node(path, "sample", sample_raw)
-    method = sample.string("method", "grid", ("grid", "lhs"))
-    if method == "lhs":
+    method = sample.string("method", "grid", SAMPLERS)
+    if method != "grid":
         n_points = sample.integer("n", minimum=1, maximum=MAX_POINTS)
         seed = sample.integer("seed", minimum=0)
+        if method == "sobol" and n_points & (n_points - 1):
+            lower = 1 << (n_points.bit_length() - 1)
+            raise ScenarioError(
+                sample.where("n"),
+                f"a Sobol sample keeps its balance only at a power of 2 points: n = {lower} or "
+                f"{2 * lower}, not {n_points}",
+            )
     else:
         n_points, seed = None, None
     sample.finish()
@@ -236,7 +245,7 @@ def load_sweep(path: str | Path) -> Sweep:
             )
         points = grid_points(parameters)
     else:
-        points = lhs_points(parameters, n_points, seed)
+        points = sample_points(parameters, method, n_points, seed)
     return Sweep(
         name=name,
         description=description,
@@ -339,7 +348,7 @@ def _parameter(parent: _Node, address: str, method: str, base: Scenario) -> Para
         n = node.integer("n", minimum=2, maximum=MAX_POINTS)
     elif "n" in raw:
         raise ScenarioError(
-            node.where("n"), "a Latin-hypercube sample sets its size in sample.n, not per range"
+            node.where("n"), f"a {method} sample sets its size in sample.n, not per range"
         )
     node.finish()
     return Parameter(address, low=float(low), high=float(high), n=n, log=log)
@@ -380,18 +389,32 @@ def _scaled(p: Parameter, u: np.ndarray) -> list:
     return [float(p.low + x * (p.high - p.low)) for x in u]
 
 
-def lhs_unit(n: int, d: int, seed: int) -> np.ndarray:
-    """A Latin-hypercube sample of n points in [0, 1)^d: every dimension has exactly one point
-    in each of its n equal strata, at a uniform position inside it (numpy's PCG64 stream)."""
+#: sample methods of a sweep file: every combination, or n points of a space-filling design
+SAMPLERS = ("grid", "lhs", "sobol")
+
+
+def unit_sample(method: str, n: int, d: int, seed: int) -> np.ndarray:
+    """n points in [0, 1)^d from scipy.stats.qmc, reproducible from `seed`:
+
+    * ``lhs``: a Latin hypercube (McKay, Beckman & Conover 1979; ``qmc.LatinHypercube``): every
+      dimension has exactly one point in each of its n equal strata, at a uniform position
+      inside it, the strata paired at random between dimensions;
+    * ``sobol``: a scrambled Sobol' sequence (Owen scrambling; ``qmc.Sobol``), whose first 2^m
+      points fill the cube more evenly than a random or Latin-hypercube sample of that size
+      (low discrepancy), so n must be a power of 2 (checked when the file is read).
+    """
     rng = np.random.default_rng(seed)
-    u = np.empty((n, d))
-    for j in range(d):
-        u[:, j] = (rng.permutation(n) + rng.random(n)) / n
-    return u
+    if method == "lhs":
+        return qmc.LatinHypercube(d=d, rng=rng).random(n)
+    if method == "sobol":
+        return qmc.Sobol(d=d, scramble=True, rng=rng).random(n)
+    raise ValueError(f"unknown sample method {method!r}: expected one of {SAMPLERS[1:]}")
 
 
-def lhs_points(parameters: tuple[Parameter, ...], n: int, seed: int) -> list[dict]:
-    u = lhs_unit(n, len(parameters), seed)
+def sample_points(parameters: tuple[Parameter, ...], method: str, n: int, seed: int) -> list[dict]:
+    """The points of an `lhs` or `sobol` sample: the unit sample mapped onto each parameter
+    (a range linearly or logarithmically, a list of values by equal strata)."""
+    u = unit_sample(method, n, len(parameters), seed)
     columns = [_scaled(p, u[:, j]) for j, p in enumerate(parameters)]
     return [{p.address: columns[j][i] for j, p in enumerate(parameters)} for i in range(n)]
 
@@ -651,17 +674,6 @@ class ResultsFile:
 
     def close(self) -> None:
         self._f.close()
-
-
-def read_results(path: Path) -> tuple[list[str], list[dict]]:
-    """Header and complete rows of a results.csv (a row cut short by a kill is dropped)."""
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader, None)
-        if header is None:
-            return [], []
-        rows = [dict(zip(header, r, strict=True)) for r in reader if len(r) == len(header)]
-    return header, rows
 
 
 def _prepare_out(sweep: Sweep, out: Path, backend: str, resume: bool) -> set[str]:

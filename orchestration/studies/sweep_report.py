@@ -18,10 +18,14 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from camt.orchestration.studies.sweep import Sweep, read_results
+from camt.orchestration.studies.sweep_results import read_results
+
+if TYPE_CHECKING:  # sweep imports this module to write its report: no import back at load
+    from camt.orchestration.studies.sweep import Sweep
 
 
 def _float(text: str) -> float:

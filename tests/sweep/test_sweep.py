@@ -5,25 +5,28 @@ from __future__ import annotations
 
 import csv
 import math
+import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.stats import qmc
 
 from camt.orchestration.cli import main
 from camt.orchestration.scenario.language import ScenarioError
 from camt.orchestration.studies.sweep import (
     apply,
-    lhs_unit,
     load_sweep,
     point_id,
-    read_results,
     run_point,
     run_points_locally,
     run_sweep,
+    unit_sample,
 )
 from camt.orchestration.studies.sweep_report import pareto_front, ranks, spearman
+from camt.orchestration.studies.sweep_results import read_results
 
 # a short single-shift scenario: 1→2 at 0.05 s with 50 ms stages, 6000 steps
 BASE = """\
@@ -122,6 +125,26 @@ def test_timeout_and_errors_are_rows_not_exceptions(tmp_path):
     assert row["status"] == "failed" and "shift 3" in row["error"]
 
 
+def test_sobol_fills_the_cube_more_evenly_than_lhs(tmp_path):
+    """A scrambled Sobol' sample of 2^m points: reproducible from its seed, in [0, 1)^d, and of
+    lower discrepancy than a Latin hypercube of the same size (its reason to exist); a sweep
+    file with `method: sobol` gets those points on its ranges."""
+    u = unit_sample("sobol", 64, 3, 5)
+    assert ((u >= 0) & (u < 1)).all() and (unit_sample("sobol", 64, 3, 5) == u).all()
+    for j in range(3):  # balanced: every 1/64 slice of each axis holds one point (a (0,m,s)-net)
+        assert sorted(np.floor(u[:, j] * 64).astype(int)) == list(range(64))
+    sobol = np.median([qmc.discrepancy(unit_sample("sobol", 64, 3, s)) for s in range(20)])
+    lhs = np.median([qmc.discrepancy(unit_sample("lhs", 64, 3, s)) for s in range(20)])
+    assert sobol < 0.5 * lhs, (sobol, lhs)
+    text = SWEEP.split("parameters:")[0].replace("name: tiny_sweep", "name: sobol")
+    text += "sample: {method: sobol, n: 8, seed: 3}\nparameters:\n"
+    text += "  controller.t_release: {range: [0.02, 0.3]}\n"
+    sweep = load_sweep(_write(tmp_path, text))
+    t = sorted(p["controller.t_release"] for p in sweep.points)
+    expected = sorted(0.02 + 0.28 * unit_sample("sobol", 8, 1, 3)[:, 0])
+    assert np.allclose(t, expected, rtol=0, atol=1e-15) and sweep.method == "sobol"
+
+
 def test_lhs_is_reproducible_and_stratified(tmp_path):
     text = SWEEP.split("parameters:")[0].replace("name: tiny_sweep", "name: lhs")
     text += textwrap.dedent("""\
@@ -141,10 +164,13 @@ def test_lhs_is_reproducible_and_stratified(tmp_path):
     strata = np.floor((t - 0.02) / 0.28 * 10).astype(int)
     assert sorted(strata) == list(range(10))  # one point in each tenth of the range
     assert sum(p["gears"] == (1, 2) for p in a.points) == 5
-    u = lhs_unit(50, 3, 1)
+    u = unit_sample("lhs", 50, 3, 1)
     assert ((u >= 0) & (u < 1)).all()
     for j in range(3):
         assert sorted(np.floor(u[:, j] * 50).astype(int)) == list(range(50))
+    assert (unit_sample("lhs", 50, 3, 1) == u).all() and not (
+        unit_sample("lhs", 50, 3, 2) == u
+    ).all()
     s = apply(a.base, a.points[0])
     assert s.initial_gear == a.points[0]["gears"][0]
     assert s.shifts[0].gear == a.points[0]["gears"][1]
@@ -171,9 +197,15 @@ BAD = [
         "required",
     ),
     (
-        "sample: {method: sobol}\nparameters:\n  controller.t_D: [0.1]\n",
+        "sample: {method: halton}\nparameters:\n  controller.t_D: [0.1]\n",
         "sample.method",
-        "grid, lhs",
+        "grid, lhs, sobol",
+    ),
+    (
+        "sample: {method: sobol, n: 12, seed: 1}\n"
+        "parameters:\n  controller.t_D: {range: [0.1, 0.2]}\n",
+        "sample.n",
+        "n = 8 or 16",
     ),
     (
         "parameters:\n  controller.t_D: [0.1]\nconstraints: [{metric: peak_jerk}]\n",
@@ -245,3 +277,12 @@ def test_shipped_example_sweep_loads():
     for f in files:
         s = load_sweep(f)
         assert s.points and s.base.path.is_file()
+
+
+def test_the_report_module_does_not_import_the_sweep_runner():
+    """sweep imports sweep_report to write its report; sweep_report reads results through
+    sweep_results and names Sweep only for type checking: no import circle (issue 16)."""
+    code = ("import sys, camt.orchestration.studies.sweep_report; "
+            "print('camt.orchestration.studies.sweep' in sys.modules)")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
