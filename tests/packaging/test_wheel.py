@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -29,11 +30,24 @@ OLD_TOP_LEVEL = {"plant", "controller", "orchestration", "fmus", "camt_native"}
 pytestmark = pytest.mark.integration
 
 
+#: what of the checkout goes into the wheel's build (a copy: setuptools writes its build tree
+#: next to the sources, and the checkout's own build/ and fmus/build/ must not leak in)
+SOURCE_PARTS = ("pyproject.toml", "setup.py", "README.md", "LICENSE", "src", "fmus",
+                "orchestration", "scenarios")  # fmt: skip
+BUILD_OUTPUTS = shutil.ignore_patterns("build", "__pycache__", "*.egg-info", "*.so", "*.fmu")
+
+
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
+    source = tmp_path_factory.mktemp("source")
+    for part in SOURCE_PARTS:
+        if (REPO / part).is_dir():
+            shutil.copytree(REPO / part, source / part, ignore=BUILD_OUTPUTS)
+        elif (REPO / part).is_file():
+            shutil.copy2(REPO / part, source / part)
     dist = tmp_path_factory.mktemp("dist")
     proc = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "--quiet", "-w", str(dist)],
+        [sys.executable, "-m", "pip", "wheel", str(source), "--no-deps", "-q", "-w", str(dist)],
         capture_output=True, text=True,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout + proc.stderr
