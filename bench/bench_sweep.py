@@ -1,24 +1,34 @@
-"""`make bench-sweep`: sweep throughput with 1 and 2 Dask workers, FMUs in-process vs isolated,
-and what isolation costs a point.
+"""`make bench-sweep`: where a sweep point's time goes, what isolation costs it, and sweep
+throughput with 1 and 2 Dask workers, FMUs in-process vs isolated.
 
-1. Per point, in one process, no Dask: the first POINTS points of the shipped example sweep
-   (scenarios/sweeps/stage_durations_1_2_sweep.yaml, the 1→2 upshift, FMU backend) through
-   `sweep.run_point` with `isolation` "none" (the FMUs in this process), "warm" (a warm
-   child) and, for reference, "cold" (a fresh child per point), interleaved point by point so
-   that a change of the machine's load hits all alike. Reported: the median wall time per
-   point and isolation's cost, (warm - none) / none (goal ≤ 5 %).
-2. The whole sweep (48 points) through `sweep.run_sweep` on a LocalCluster, each run in a
-   fresh process: 1 and 2 workers × isolation "none" and "warm"; points per minute, wall
-   time from the call (the cluster's start included) to the report. Goals: 2 workers ≥ 1.8×
-   1 worker, isolated ≥ 0.9× in-process.
+1. Per point, in this process, no Dask: the first POINTS points of the shipped example sweep
+   (scenarios/sweeps/stage_durations_1_2_sweep.yaml, the 1→2 upshift, 15 000 steps, FMU
+   backend) through `sweep.run_point` with `isolation` "none" (the FMUs in this process),
+   "warm" (a warm child) and, for reference, "cold" (a fresh child per point), interleaved
+   point by point and repeated REPEATS times, so that a change of the machine's load hits
+   all alike. Reported: min and median per point, and isolation's cost, warm / none - 1,
+   from the minima (the least disturbed runs) and as the median of the back-to-back pairs
+   (goal ≤ 5 %). The same points, timed by parts: the in-process point (scenario, FMU
+   instances, master.run, metrics) and the isolated one (the parent's job files, the child's
+   master.run, the rest of the round trip).
+2. Whole sweeps through `sweep.run_sweep` on a LocalCluster, each in a fresh process: the
+   example sweep's three parameters on a Latin-hypercube sample of SWEEP_POINTS points,
+   1 and 2 workers × isolation "none" and "warm", SWEEP_REPEATS interleaved rounds (the
+   order reversed every other round). Per run: points per minute after the start-up (from
+   the cluster up and the FMUs delivered to the last row) and including it; the CPU time
+   per point of the parent (the client and, in a LocalCluster, the scheduler) and of the
+   workers with their children; and how many cores other work on the machine took meanwhile
+   (/proc/stat's busy time minus this run's own). Goals: 2 workers ≥ 1.8× 1 worker,
+   isolated ≥ 0.9× in-process (from the per-configuration medians).
 
-The figures land in bench/sweep_results.json. About 2-3 minutes; kept out of `make bench`.
-On a machine shared with other work the figures move with its load: each is one run.
+The figures land in bench/sweep_results.json. About 4-6 minutes; kept out of `make bench`.
 """
 
 from __future__ import annotations
 
+import functools
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -28,21 +38,91 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SWEEP = ROOT / "scenarios" / "sweeps" / "stage_durations_1_2_sweep.yaml"
-POINTS = 12  # points timed one by one (part 1)
-COLD_POINTS = 3  # of those, also with a fresh child each
+POINTS = 8  # points timed one by one (part 1)
+REPEATS = 3  # rounds over them
+COLD_POINTS = 2  # of those, also with a fresh child each (first round only)
+SWEEP_POINTS = 96  # points of each whole sweep (part 2)
+SWEEP_REPEATS = 2  # interleaved rounds of the four whole-sweep configurations
+CONFIGS = (("none", 1), ("warm", 1), ("none", 2), ("warm", 2))
 
 _SWEEP_RUN = """
-import json, sys
+import json, os, resource, sys, time
 from pathlib import Path
 from orchestration.sweep import load_sweep, run_sweep
+
+def busy():  # jiffies of all CPUs doing anything but idle and iowait
+    v = [int(x) for x in open("/proc/stat").readline().split()[1:]]
+    return sum(v) - v[3] - v[4]
+
+def cpu(who):
+    r = resource.getrusage(who)
+    return r.ru_utime + r.ru_stime
+
+b0, t0 = busy(), time.monotonic()
 o = run_sweep(load_sweep(sys.argv[1]), Path(sys.argv[2]), workers=int(sys.argv[3]),
               isolation=sys.argv[4], quiet=True)
-print(json.dumps({"ran": o.ran, "failed": o.failed, "wall_s": o.wall_s, "workers": o.workers}))
+from orchestration.isolation import close_warm_children
+close_warm_children()
+b1, t1 = busy(), time.monotonic()
+own = cpu(resource.RUSAGE_SELF) + cpu(resource.RUSAGE_CHILDREN)
+other = (b1 - b0) / os.sysconf("SC_CLK_TCK") - own
+print(json.dumps({"ran": o.ran, "failed": o.failed, "wall_s": o.wall_s, "workers": o.workers,
+                  "startup_s": o.startup_s, "last_s": o.last_s,
+                  "parent_cpu_s": cpu(resource.RUSAGE_SELF),
+                  "workers_cpu_s": cpu(resource.RUSAGE_CHILDREN),
+                  "other_cores": max(other, 0.0) / (t1 - t0)}))
 """
 
 
+def _lhs_sweep(folder: Path) -> Path:
+    """The example sweep with SWEEP_POINTS points (its base scenario by absolute path)."""
+    text = SWEEP.read_text()
+    text = text.replace("sample: {method: lhs, n: 48, seed: 2015}",
+                        f"sample: {{method: lhs, n: {SWEEP_POINTS}, seed: 2015}}")  # fmt: skip
+    base = SWEEP.parent.parent / "upshift_1_2.yaml"
+    text = text.replace("base: ../upshift_1_2.yaml", f"base: {base}")
+    if f"n: {SWEEP_POINTS}" not in text or str(SWEEP.parent.parent) not in text:
+        raise RuntimeError(f"{SWEEP}: its sample or base line changed; update bench_sweep")
+    path = folder / "bench_sweep.yaml"
+    path.write_text(text)
+    return path
+
+
+class _Timer:
+    """Wall time of calls to module functions, by name (replaced while `with`-ed)."""
+
+    def __init__(self, *targets) -> None:
+        self.targets = targets
+        self.spent: dict[str, float] = {}
+
+    def __enter__(self) -> _Timer:
+        self._saved = []
+        for module, name in self.targets:
+            inner = getattr(module, name)
+            self._saved.append((module, name, inner))
+            setattr(module, name, self._wrap(name, inner))
+        return self
+
+    def _wrap(self, name, inner):
+        @functools.wraps(inner)
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                self.spent[name] = self.spent.get(name, 0.0) + time.perf_counter() - t0
+
+        return timed
+
+    def __exit__(self, *exc) -> None:
+        for module, name, inner in self._saved:
+            setattr(module, name, inner)
+
+
 def per_point() -> dict:
-    """Median wall time [s] of a point with each isolation, and isolation's cost."""
+    """Per-point wall times [s] with each isolation, isolation's cost, and the parts."""
+    from orchestration import isolation, master, runner
+    from orchestration import sweep as sweep_module
     from orchestration.isolation import close_warm_children
     from orchestration.runner import ensure_default_fmus
     from orchestration.sweep import load_sweep, run_point
@@ -50,66 +130,138 @@ def per_point() -> dict:
     sweep = load_sweep(SWEEP)
     ensure_default_fmus(sweep.base, quiet=True)
 
-    def one(values, isolation: str) -> float:
+    def one(values, isolation_kind: str) -> tuple[float, dict]:
         t0 = time.perf_counter()
         row = run_point(sweep.base, values, "fmu", sweep.timeout, sweep.shift, sweep.metrics,
-                        isolation=isolation)  # fmt: skip
+                        isolation=isolation_kind)  # fmt: skip
         wall = time.perf_counter() - t0
         if row["status"] != "ok":
-            raise RuntimeError(f"bench point failed ({isolation}): {row['error']}")
-        return wall
+            raise RuntimeError(f"bench point failed ({isolation_kind}): {row['error']}")
+        return wall, row
 
     one(sweep.points[0], "none")  # first use: the exchange helper compiled, FMUs extracted
     one(sweep.points[0], "warm")  # the warm child started
     times: dict[str, list[float]] = {"none": [], "warm": [], "cold": []}
-    for k, values in enumerate(sweep.points[:POINTS]):
-        for isolation in ("none", "warm") + (("cold",) if k < COLD_POINTS else ()):
-            times[isolation].append(one(values, isolation))
+    for r in range(REPEATS):
+        for k, values in enumerate(sweep.points[:POINTS]):
+            kinds = ("none", "warm") if (r + k) % 2 == 0 else ("warm", "none")
+            kinds += ("cold",) if r == 0 and k < COLD_POINTS else ()
+            for kind in kinds:
+                times[kind].append(one(values, kind)[0])
+
+    # the parts, one more round (the timers cost ~µs a call)
+    parts: dict[str, dict[str, float]] = {}
+    for kind in ("none", "warm"):
+        targets = [(runner, "make_slaves"), (master, "run"), (sweep_module, "apply"),
+                   (sweep_module, "point_figures"), (isolation, "_write_job"),
+                   (isolation, "_outcome"), (isolation, "_watch")]  # fmt: skip
+        child_run = 0.0
+        with _Timer(*targets) as timer:
+            t0 = time.perf_counter()
+            for values in sweep.points[:POINTS]:
+                if kind == "warm":  # master.run in the child: its own wall time, in the row?
+                    result, _ = isolation.summarize_isolated(
+                        sweep_module.apply(sweep.base, values),
+                        functools.partial(sweep_module.point_figures, shift=sweep.shift,
+                                          metrics=sweep.metrics),
+                    )  # fmt: skip
+                    child_run += result.wall_s
+                else:
+                    one(values, kind)
+            total = time.perf_counter() - t0
+        spent = {k: v / POINTS for k, v in timer.spent.items()}
+        spent["total"] = total / POINTS
+        if kind == "warm":
+            spent["child master.run"] = child_run / POINTS
+        parts[kind] = spent
     close_warm_children()
-    median = {name: statistics.median(t) for name, t in times.items()}
-    # the cost per point, point by point (each pair ran back to back)
-    cost = [w / n - 1.0 for w, n in zip(times["warm"], times["none"], strict=True)]
-    return {"median_s": median, "isolation_cost": statistics.median(cost), "points": POINTS}
+
+    stats = {k: {"min": min(t), "median": statistics.median(t), "n": len(t)}
+             for k, t in times.items()}  # fmt: skip
+    pairs = [w / n - 1.0 for w, n in zip(times["warm"], times["none"], strict=True)]
+    return {
+        "per_point_s": stats,
+        "isolation_cost_of_minima": stats["warm"]["min"] / stats["none"]["min"] - 1.0,
+        "isolation_cost_median_of_pairs": statistics.median(pairs),
+        "points": POINTS,
+        "repeats": REPEATS,
+        "parts_s": parts,
+    }
 
 
-def whole_sweep(workers: int, isolation: str, out: Path) -> dict:
+def whole_sweep(path: Path, workers: int, isolation: str, out: Path) -> dict:
     proc = subprocess.run(
-        [sys.executable, "-c", _SWEEP_RUN, str(SWEEP), str(out), str(workers), isolation],
+        [sys.executable, "-c", _SWEEP_RUN, str(path), str(out), str(workers), isolation],
         check=True, capture_output=True, text=True, cwd=ROOT,
     )  # fmt: skip
-    result = json.loads(proc.stdout.strip().splitlines()[-1])
-    result["per_minute"] = 60.0 * (result["ran"] - result["failed"]) / result["wall_s"]
-    return result
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    good = r["ran"] - r["failed"]
+    r["per_minute_steady"] = 60.0 * good / (r["last_s"] - r["startup_s"])
+    r["per_minute_total"] = 60.0 * good / r["wall_s"]
+    r["parent_cpu_ms_per_point"] = 1e3 * r["parent_cpu_s"] / r["ran"]
+    r["workers_cpu_ms_per_point"] = 1e3 * r["workers_cpu_s"] / r["ran"]
+    return r
+
+
+def _loadavg() -> str:
+    return " ".join(Path("/proc/loadavg").read_text().split()[:3])
 
 
 def main() -> None:
-    figures: dict = {}
+    figures: dict = {"loadavg_start": _loadavg(), "cpus": os.cpu_count()}
+    print(f"load average at the start: {figures['loadavg_start']} ({os.cpu_count()} CPUs)")
     p = per_point()
     figures["per_point"] = p
-    m = p["median_s"]
-    print(f"one point (median of {p['points']}): in-process {m['none'] * 1e3:.0f} ms, "
-          f"warm-isolated {m['warm'] * 1e3:.0f} ms, fresh child {m['cold'] * 1e3:.0f} ms; "
-          f"isolation costs {100 * p['isolation_cost']:+.1f} % of a point (goal <= 5 %)",
-          flush=True)  # fmt: skip
-    rates: dict[str, dict[int, float]] = {"none": {}, "warm": {}}
+    s = p["per_point_s"]
+    ms = {k: f"{v['min'] * 1e3:.0f} / {v['median'] * 1e3:.0f} ms" for k, v in s.items()}
+    print(f"one point ({p['points']} points x {p['repeats']} rounds, min / median): "
+          f"in-process {ms['none']}, warm-isolated {ms['warm']}, "
+          f"fresh child {ms['cold']}")  # fmt: skip
+    print(f"isolation costs {100 * p['isolation_cost_of_minima']:+.1f} % of a point (minima), "
+          f"{100 * p['isolation_cost_median_of_pairs']:+.1f} % (median of back-to-back pairs); "
+          "goal <= 5 %")  # fmt: skip
+    for kind, label in (("none", "in-process"), ("warm", "warm-isolated")):
+        parts = ", ".join(f"{k} {v * 1e3:.1f}" for k, v in p["parts_s"][kind].items())
+        print(f"  {label} point by parts [ms]: {parts}", flush=True)
+
+    runs: dict[str, list[dict]] = {f"{i}{w}": [] for i, w in CONFIGS}
     with tempfile.TemporaryDirectory() as tmp:
-        for isolation in ("none", "warm"):
-            for workers in (1, 2):
-                r = whole_sweep(workers, isolation, Path(tmp) / f"{isolation}{workers}")
-                rates[isolation][workers] = r["per_minute"]
-                figures[f"sweep_{isolation}_{workers}"] = r
+        path = _lhs_sweep(Path(tmp))
+        for rnd in range(SWEEP_REPEATS):
+            order = CONFIGS if rnd % 2 == 0 else tuple(reversed(CONFIGS))
+            for isolation, workers in order:
+                out = Path(tmp) / f"{isolation}{workers}-{rnd}"
+                r = whole_sweep(path, workers, isolation, out)
+                runs[f"{isolation}{workers}"].append(r)
                 label = "in-process" if isolation == "none" else "isolated (warm)"
-                print(f"sweep, {workers} worker(s), {label}: {r['per_minute']:.1f} points/min "
-                      f"({r['ran']} points, {r['failed']} failed, {r['wall_s']:.1f} s with the "
-                      f"cluster's start)", flush=True)  # fmt: skip
+                print(f"sweep round {rnd + 1}, {workers} worker(s), {label}: "
+                      f"{r['per_minute_steady']:.0f} points/min after start-up "
+                      f"({r['per_minute_total']:.0f} with its {r['startup_s']:.1f} s), "
+                      f"{r['ran']} points, {r['failed']} failed; CPU per point: parent "
+                      f"{r['parent_cpu_ms_per_point']:.0f} ms, workers and children "
+                      f"{r['workers_cpu_ms_per_point']:.0f} ms; other work meanwhile "
+                      f"{r['other_cores']:.2f} cores", flush=True)  # fmt: skip
+    figures["sweeps"] = runs
+    med = {k: statistics.median(r["per_minute_steady"] for r in v) for k, v in runs.items()}
+    med_total = {k: statistics.median(r["per_minute_total"] for r in v) for k, v in runs.items()}
+    figures["median_per_minute_steady"] = med
+    figures["median_per_minute_total"] = med_total
     for isolation, label in (("none", "in-process"), ("warm", "isolated")):
-        ratio = rates[isolation][2] / rates[isolation][1]
+        ratio = med[f"{isolation}2"] / med[f"{isolation}1"]
+        ratio_total = med_total[f"{isolation}2"] / med_total[f"{isolation}1"]
         figures[f"speedup_{isolation}"] = ratio
-        print(f"2 workers / 1 worker, {label}: {ratio:.2f} x (goal >= 1.8)")
+        figures[f"speedup_{isolation}_total"] = ratio_total
+        print(f"2 workers / 1 worker, {label}: {ratio:.2f} x after start-up, "
+              f"{ratio_total:.2f} x with it (goal >= 1.8)")  # fmt: skip
     for workers in (1, 2):
-        ratio = rates["warm"][workers] / rates["none"][workers]
+        ratio = med[f"warm{workers}"] / med[f"none{workers}"]
+        ratio_total = med_total[f"warm{workers}"] / med_total[f"none{workers}"]
         figures[f"isolated_over_in_process_{workers}"] = ratio
-        print(f"isolated / in-process, {workers} worker(s): {ratio:.2f} x (goal >= 0.9)")
+        figures[f"isolated_over_in_process_{workers}_total"] = ratio_total
+        print(f"isolated / in-process, {workers} worker(s): {ratio:.2f} x after start-up, "
+              f"{ratio_total:.2f} x with it (goal >= 0.9)")  # fmt: skip
+    figures["loadavg_end"] = _loadavg()
+    print(f"load average at the end: {figures['loadavg_end']}")
     out = ROOT / "bench" / "sweep_results.json"
     out.write_text(json.dumps(figures, indent=2) + "\n")
     print(f"wrote {out.relative_to(ROOT)}")

@@ -175,7 +175,7 @@ def run_isolated(
     runner.prepare(scenario, backend, quiet)  # ScenarioError here, before any process
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    result, info = _run_child(scenario, backend, quiet, limits)
+    result, info, _ = _run_child(scenario, backend, quiet, limits)
     error = result.error
     if isinstance(error, IsolatedRunError):
         error.trace_path = out_dir / "traces.csv"
@@ -190,11 +190,30 @@ def simulate_isolated(
     quiet: bool = True,
     warm: bool = True,
 ) -> master.RunResult:
-    """Only the co-simulation, in a child (no checks, no files): what a sweep point needs.
+    """Only the co-simulation, in a child (no checks, no files).
     warm=True: in this thread's warm child (:class:`WarmChild`); False: a fresh child."""
+    return summarize_isolated(scenario, None, backend, limits, quiet, warm)[0]
+
+
+def summarize_isolated(
+    scenario: Scenario,
+    summary,
+    backend: str = "fmu",
+    limits: Limits = Limits(),
+    quiet: bool = True,
+    warm: bool = True,
+) -> tuple[master.RunResult, object]:
+    """simulate_isolated, and `summary(scenario, result)` computed in the child from the
+    finished run: what a sweep point needs. `summary` must pickle (a module-level function,
+    or a functools.partial of one) and its value too; it sees the full RunResult. Returns
+    (result, value): when the run succeeded, the result carries no trace (the parent
+    copies no rows: only the value crosses) and `value` is the summary's — or the exception
+    it raised, returned, not raised; when the run failed, the rows so far and value None."""
     if not warm:
-        return _run_child(scenario, backend, quiet, limits)[0]
-    return _run_warm(scenario, backend, quiet, limits)[0]
+        result, _info, value = _run_child(scenario, backend, quiet, limits, summary)
+    else:
+        result, _info, value = _run_warm(scenario, backend, quiet, limits, summary)
+    return result, value
 
 
 def _failure(error: BaseException | None) -> dict | None:
@@ -211,13 +230,13 @@ def _failure(error: BaseException | None) -> dict | None:
     return None
 
 
-def _run_child(scenario: Scenario, backend: str, quiet: bool, limits: Limits):
-    """Run the child, watch it, turn how it ended into a RunResult; always reaps it and
-    removes its job folder."""
+def _run_child(scenario: Scenario, backend: str, quiet: bool, limits: Limits, summary=None):
+    """Run the child, watch it, turn how it ended into a RunResult (and run.json's facts,
+    the summary's value); always reaps it and removes its job folder."""
     job = Path(tempfile.mkdtemp(prefix="camt-isolated-"))
     proc = None
     try:
-        shape = _write_job(job, scenario, backend, quiet, limits)
+        shape = _write_job(job, scenario, backend, quiet, limits, summary=summary)
         env = dict(os.environ, TMPDIR=str(job / "tmp"))  # fmpy extracts under TMPDIR
         started = time.monotonic()
         proc = subprocess.Popen(
@@ -231,11 +250,11 @@ def _run_child(scenario: Scenario, backend: str, quiet: bool, limits: Limits):
         heartbeat = Heartbeat(beat_map)
         watch = _watch(proc, heartbeat, limits, started)
         wall = time.monotonic() - started
-        result, info = _outcome(job, proc, heartbeat, watch, limits, shape, wall)
+        result, info, value = _outcome(job, proc, heartbeat, watch, limits, shape, wall)
         del heartbeat
         with contextlib.suppress(BufferError):
             beat_map.close()
-        return result, info
+        return result, info, value
     finally:
         if proc is not None and proc.returncode is None:  # KeyboardInterrupt, an error here
             _kill(proc)
@@ -244,26 +263,28 @@ def _run_child(scenario: Scenario, backend: str, quiet: bool, limits: Limits):
 
 
 def _write_job(job: Path, scenario: Scenario, backend: str, quiet: bool, limits: Limits,
-               trace: Path | None = None):  # fmt: skip
+               trace: Path | None = None, clean: bool = False, summary=None):  # fmt: skip
     """The job folder a child runs from: the rows (time NaN: not recorded; in `trace` when
-    given, else job/trace), the heartbeat, a temporary folder, job.pkl (the scenario, the
-    parent's environment and working directory); returns the rows' shape."""
+    given, else job/trace; clean: a warm child already reset them, see _run_job), the
+    heartbeat, a temporary folder, job.pkl (the scenario, the parent's environment and
+    working directory, the summary to compute); returns the rows' shape."""
     shape = (scenario.n_steps + 1, len(master.SIGNALS))
     trace = job / "trace" if trace is None else trace
     size = shape[0] * shape[1] * 8
     # a warm child's trace file is reused from point to point: its pages are in place (a
     # fresh 5 MB file costs page allocation and dirty writeback, ~40 ms a point)
     fresh = not trace.exists() or trace.stat().st_size != size
-    rows = np.memmap(trace, dtype=np.float64, mode="w+" if fresh else "r+", shape=shape)
-    # a row is recorded once its time is (master.run writes the time last): only the time
-    # column needs NaN; no flush — parent and child share the file's pages (MAP_SHARED)
-    rows[:, 0] = np.nan
-    del rows
+    if fresh or not clean:
+        rows = np.memmap(trace, dtype=np.float64, mode="w+" if fresh else "r+", shape=shape)
+        # a row is recorded once its time is (master.run writes the time last): only the
+        # time column needs NaN; no flush — parent and child share the pages (MAP_SHARED)
+        rows[:, 0] = np.nan
+        del rows
     (job / "heartbeat").write_bytes(bytes(Heartbeat.SIZE))
     (job / "tmp").mkdir()
     spec = {"scenario": scenario, "backend": backend, "quiet": quiet,
             "memory_mb": limits.memory_mb, "shape": shape, "environ": dict(os.environ),
-            "cwd": os.getcwd(), "trace": str(trace)}  # fmt: skip
+            "cwd": os.getcwd(), "trace": str(trace), "summary": summary}  # fmt: skip
     (job / "job.pkl").write_bytes(pickle.dumps(spec))
     return shape
 
@@ -278,6 +299,7 @@ class WarmChild:
     def __init__(self, memory_mb: float | None) -> None:
         self.memory_mb = memory_mb
         self.points = 0
+        self.trace_clean = False  # its trace's time column was reset after the last job
         self.folder = Path(tempfile.mkdtemp(prefix="camt-warm-"))
         (self.folder / "tmp").mkdir()
         done_r, done_w = os.pipe()
@@ -336,6 +358,16 @@ class WarmChild:
 
 _WARM = threading.local()  # this thread's warm child (Dask workers may run several threads)
 _ALL_WARM: list[WarmChild] = []  # closed at exit
+_SPARE: list[WarmChild] = []  # started ahead (prestart_warm_child), taken by the next thread
+
+
+def prestart_warm_child(memory_mb: float | None = Limits().memory_mb) -> None:
+    """Start a warm child now, for the next point of this process that needs one: a sweep's
+    worker plugin calls it when the worker starts, so that the child's interpreter start and
+    imports (~1 s) overlap the cluster's start-up instead of delaying the first point."""
+    child = WarmChild(memory_mb)
+    _ALL_WARM.append(child)
+    _SPARE.append(child)
 
 
 @atexit.register
@@ -343,6 +375,7 @@ def close_warm_children() -> None:
     """Close every warm child of this process (at exit; tests call it to start afresh)."""
     while _ALL_WARM:
         _ALL_WARM.pop().close()
+    _SPARE.clear()
     _WARM.__dict__.clear()
 
 
@@ -351,6 +384,12 @@ def _warm_child(memory_mb: float | None) -> WarmChild:
     if child is not None and (not child.alive() or child.memory_mb != memory_mb):
         _retire(child)
         child = None
+    while child is None and _SPARE:
+        spare = _SPARE.pop()
+        if spare.alive() and spare.memory_mb == memory_mb:
+            child = _WARM.child = spare
+        else:
+            _retire(spare)
     if child is None:
         child = _WARM.child = WarmChild(memory_mb)
         _ALL_WARM.append(child)
@@ -390,7 +429,7 @@ def _native_fmus(scenario: Scenario) -> bool:
     return True
 
 
-def _run_warm(scenario: Scenario, backend: str, quiet: bool, limits: Limits):
+def _run_warm(scenario: Scenario, backend: str, quiet: bool, limits: Limits, summary=None):
     """_run_child in this thread's warm child; the child is replaced when it died or was
     killed, after a failed point, a Python-written FMU, half its memory limit in resident
     memory, or WARM_MAX_POINTS points."""
@@ -398,21 +437,28 @@ def _run_warm(scenario: Scenario, backend: str, quiet: bool, limits: Limits):
     child = None
     try:
         child = _warm_child(limits.memory_mb)
-        shape = _write_job(job, scenario, backend, quiet, limits, child.folder / "trace")
+        shape = _write_job(job, scenario, backend, quiet, limits, child.folder / "trace",
+                           child.trace_clean, summary)  # fmt: skip
         started = time.monotonic()
         if not child.submit(job):  # it died between two points: once more, in a new one
             _retire(child)
             child = _warm_child(limits.memory_mb)
-            shape = _write_job(job, scenario, backend, quiet, limits, child.folder / "trace")
+            shutil.rmtree(job / "tmp", ignore_errors=True)
+            shape = _write_job(job, scenario, backend, quiet, limits, child.folder / "trace",
+                               summary=summary)  # fmt: skip
             started = time.monotonic()
             child.submit(job)
+        child.trace_clean = False
         with open(job / "heartbeat", "rb") as f:
             beat_map = mmap.mmap(f.fileno(), Heartbeat.SIZE, access=mmap.ACCESS_READ)
         heartbeat = Heartbeat(beat_map)
         watch = _watch(child.proc, heartbeat, limits, started, done=child.done)
         wall = time.monotonic() - started
-        result, info = _outcome(job, child.proc, heartbeat, watch, limits, shape, wall,
-                                exited=not watch.done, trace=child.folder / "trace")  # fmt: skip
+        result, info, value = _outcome(
+            job, child.proc, heartbeat, watch, limits, shape, wall, exited=not watch.done,
+            trace=child.folder / "trace",
+        )  # fmt: skip
+        child.trace_clean = bool(info.get("trace_reset"))
         del heartbeat
         with contextlib.suppress(BufferError):
             beat_map.close()
@@ -422,7 +468,7 @@ def _run_warm(scenario: Scenario, backend: str, quiet: bool, limits: Limits):
                 or child.points >= WARM_MAX_POINTS or child.rss_kb() > memory_cap):  # fmt: skip
             _retire(child)
         child = None
-        return result, info
+        return result, info, value
     finally:
         if child is not None:  # KeyboardInterrupt, an error here: the child's state is unknown
             _kill(child.proc)
@@ -539,20 +585,25 @@ def _baseline_kb(job: Path) -> int:
 
 def _outcome(job, proc, heartbeat, w: _Watch, limits: Limits, shape, wall: float,
              exited: bool = True, trace: Path | None = None):  # fmt: skip
-    """The RunResult (rows so far, the typed error) and run.json's facts about the child
-    (exited=False: a warm child that finished the job and lives on)."""
+    """The RunResult (rows so far, the typed error), run.json's facts about the child
+    (exited=False: a warm child that finished the job and lives on) and the summary's value
+    (see summarize_isolated)."""
     if exited:
         proc.wait()
         status = _exit_status(proc.returncode)
     else:
         status = f"done (warm child, pid {proc.pid})"
-    rows = np.memmap(job / "trace" if trace is None else trace, dtype=np.float64, mode="r",
-                     shape=shape)  # fmt: skip
-    trace = np.array(rows[: master.recorded(rows)])
-    del rows
     payload = None
     with contextlib.suppress(FileNotFoundError, EOFError, pickle.UnpicklingError):
         payload = pickle.loads((job / "result.pkl").read_bytes())
+    summarized = payload is not None and "summary" in payload and payload["error"] is None
+    if summarized:  # only the summary crosses (and the child may be resetting the rows)
+        trace = np.empty((0, shape[1]))
+    else:
+        rows = np.memmap(job / "trace" if trace is None else trace, dtype=np.float64,
+                         mode="r", shape=shape)  # fmt: skip
+        trace = np.array(rows[: master.recorded(rows)])
+        del rows
     fmu, call, t = heartbeat.read()
     if w.killed is None:
         w.fmu, w.call, w.time = fmu, call, t
@@ -571,7 +622,8 @@ def _outcome(job, proc, heartbeat, w: _Watch, limits: Limits, shape, wall: float
             trace, payload["steps_done"], payload["wall_s"], payload["time_in_slaves_s"], error,
             payload["plant_events"], payload["controller_events"],
         )  # fmt: skip
-        return result, info
+        info["trace_reset"] = payload.get("trace_reset", False)
+        return result, info, payload.get("summary") if summarized else None
     # the child did not finish: killed by the watchdog, or died
     info["vm_peak_mb"] = round(w.vm_peak_kb / 1024, 1)
     tail = _log_tail(job, w.fmu)
@@ -607,7 +659,7 @@ def _outcome(job, proc, heartbeat, w: _Watch, limits: Limits, shape, wall: float
     error = cls(message, w.fmu, w.call, w.time, tail, status)
     steps = max(len(trace) - 1, 0)
     info["exit_status"] = status
-    return master.RunResult(trace, steps, wall, 0.0, error), info
+    return master.RunResult(trace, steps, wall, 0.0, error), info, None
 
 
 def _memory_failure(error: BaseException, peak_kb: int, baseline_kb: int, memory_mb) -> bool:
@@ -719,7 +771,9 @@ def _serve(folder: Path, parent: int, memory_mb: float, done: int) -> None:
     _set_memory_limit(memory_mb or None)
     import fmpy.fmi2  # noqa: F401 - what a point's first slave would import
 
-    from . import metrics, slaves  # noqa: F401
+    from . import metrics, slaves, sweep  # noqa: F401 - what a point's summary imports
+
+    slaves.KEEP_LOADED = True  # its points load the same FMUs: each library once (slaves)
 
     tmp = str(folder / "tmp")
     for line in sys.stdin.buffer:
@@ -732,7 +786,7 @@ def _serve(folder: Path, parent: int, memory_mb: float, done: int) -> None:
         with contextlib.suppress(OSError):
             os.chdir(spec["cwd"])
         try:
-            _run_job(job, spec)
+            rows = _run_job(job, spec)
         except BaseException:
             with contextlib.suppress(BaseException):
                 (job / "exception.txt").write_text(traceback.format_exc())
@@ -741,11 +795,16 @@ def _serve(folder: Path, parent: int, memory_mb: float, done: int) -> None:
         sys.stdout.flush()
         sys.stderr.flush()
         os.write(done, b"\n")
+        if rows is not None:  # the next job's rows, reset while the parent takes this one's
+            rows[:, 0] = np.nan  # summary (it reads no rows then: result.pkl, trace_reset)
+            del rows
     os._exit(0)
 
 
-def _run_job(job: Path, spec: dict) -> None:
-    """Run one job: the co-simulation recording into job/trace, result.pkl at the end."""
+def _run_job(job: Path, spec: dict) -> np.memmap | None:
+    """Run one job: the co-simulation recording into job/trace, its summary when asked,
+    result.pkl at the end. Returns the rows when they are to be reset after the parent was
+    told the job is done (a summarized run that succeeded: the parent reads no rows)."""
     import faulthandler
 
     stack_file = open(job / "faulthandler.txt", "w")  # noqa: SIM115 - until the next job
@@ -775,12 +834,22 @@ def _run_job(job: Path, spec: dict) -> None:
         "controller_events": _picklable(result.controller_events),
         "vm_peak_kb": _vm_peak_kb(os.getpid()),
     }
+    summary = spec.get("summary")
+    if summary is not None and result.error is None:
+        try:
+            value = summary(spec["scenario"], result)
+            pickle.dumps(value)
+        except Exception as exc:  # returned to the parent as the value (summarize_isolated)
+            value = _picklable(exc)
+        payload["summary"] = value
+        payload["trace_reset"] = True  # see _serve
     tmp = job / "result.pkl.tmp"
     tmp.write_bytes(pickle.dumps(payload))
     tmp.replace(job / "result.pkl")
     slaves.LOG_SINK.f.close()
     faulthandler.disable()
     stack_file.close()
+    return rows if payload.get("trace_reset") else None
 
 
 def _picklable(value):

@@ -417,6 +417,61 @@ def _extracted(path) -> str:
     return folder
 
 
+#: Keep FMU libraries loaded from one FmuSlave to the next in this process (set by
+#: orchestration.sweep in a worker and by a warm isolated child, which run point after point
+#: of the same two FMUs). Loading one — parsing modelDescription.xml, dlopen, resolving the
+#: fmi2 functions through fmpy — costs ~20 ms, a fifth of a short sweep point; with this on,
+#: each FMU file's model description is parsed once and its loaded library is handed to the
+#: next instance. Every FmuSlave still gets its own fresh instance (fmi2Instantiate at its
+#: start, fmi2FreeInstance at terminate), so a point's results do not depend on the points
+#: before it. Never for a Python-written FMU (its interpreter state would carry over).
+KEEP_LOADED = False
+_DESCRIPTIONS: dict[tuple, object] = {}  # file key → fmpy ModelDescription (read-only use)
+_IDLE: dict[tuple, list] = {}  # (extraction folder, GUID) → loaded FMU2Slave, no instance
+
+
+def _file_key(path) -> tuple:
+    p = Path(path).resolve()
+    st = p.stat()
+    return (str(p), st.st_size, st.st_mtime_ns)
+
+
+def _model_description(path):
+    from fmpy import read_model_description
+
+    if not KEEP_LOADED:
+        return read_model_description(str(path))
+    key = _file_key(path)
+    md = _DESCRIPTIONS.get(key)
+    if md is None:
+        md = _DESCRIPTIONS[key] = read_model_description(str(path))
+    return md
+
+
+def _library(md, unzipdir: str, name: str):
+    """An fmpy FMU2Slave over the FMU's library, without an instance: an idle one kept by
+    KEEP_LOADED, else newly loaded."""
+    from fmpy.fmi2 import FMU2Slave
+
+    idle = _IDLE.get((unzipdir, md.guid))
+    if KEEP_LOADED and idle:
+        fmu = idle.pop()
+        fmu.instanceName = name  # what fmpy passes to fmi2Instantiate
+        return fmu
+    identifier = md.coSimulation.modelIdentifier
+    return FMU2Slave(
+        guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=identifier, instanceName=name
+    )
+
+
+def _release(fmu, md, unzipdir: str) -> None:
+    """After fmi2FreeInstance: keep the library for the next instance, or unload it."""
+    if KEEP_LOADED and not _is_python_fmu(md):
+        _IDLE.setdefault((unzipdir, md.guid), []).append(fmu)
+    else:
+        fmu.freeLibrary()
+
+
 @atexit.register
 def _remove_extractions() -> None:
     for folder in _EXTRACTED.values():
@@ -481,12 +536,11 @@ class FmuSlave:
     def __init__(
         self, path, role: str, parameters: dict, port_map: dict, name: str, undriven=()
     ) -> None:
-        from fmpy import read_model_description
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
         self.name = name
         self.path = path
-        self.md = read_model_description(str(path))
+        self.md = _model_description(path)
         if _is_python_fmu(self.md):
             _PYTHON_FMU_LOADED[0] = True
         self.log: list[str] = []
@@ -541,12 +595,7 @@ class FmuSlave:
             self._logger = fmi2CallbackLoggerTYPE(logger)
             callbacks.logger = self._logger
         self._beat("dlopen")  # loading the binary runs its static constructors
-        self._fmu = FMU2Slave(
-            guid=self.md.guid,
-            unzipDirectory=self._unzipdir,
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
-            instanceName=name,
-        )
+        self._fmu = _library(self.md, self._unzipdir, name)
         self._call(
             "instantiate",
             0.0,
@@ -916,5 +965,6 @@ class FmuSlave:
             self._fmu.terminate()
         self._beat("fmi2FreeInstance")
         with contextlib.suppress(Exception):
-            self._fmu.freeInstance()
+            self._fmu.fmi2FreeInstance(self._fmu.component)
+            _release(self._fmu, self.md, self._unzipdir)
         self._hb[0] = 0.0  # no call of this instance under way any more

@@ -526,15 +526,16 @@ def run_point(
     With the FMUs, the co-simulation runs in a child process (orchestration.isolation; a warm
     child that runs the worker's points one after another, see ISOLATION): a point whose
     FMU crashes, hangs or blows up its memory is a failed (or timed-out) row, and the worker,
-    which never loads an FMU itself, goes on with the next point."""
+    which never loads an FMU itself, goes on with the next point. The child computes the
+    point's metrics too (point_figures), so that only the row's figures cross, not the trace.
+    In-process (isolation "none"), the worker keeps the FMU libraries loaded from point to
+    point (slaves.KEEP_LOADED; each point still gets fresh instances)."""
+    import functools
     import warnings
 
-    from plant.ports import parameters_from_ports
-
-    from . import master
-    from .isolation import FmuHangError, Limits, simulate_isolated
-    from .metrics import shift_metrics
-    from .runner import make_slaves, plant_parameter_values
+    from . import master, slaves
+    from .isolation import FmuHangError, Limits, summarize_isolated
+    from .runner import make_slaves
 
     t0 = time.perf_counter()
     row: dict[str, Any] = {"status": "ok", "error": "", "worker": _worker_name()}
@@ -542,51 +543,67 @@ def run_point(
         scenario = apply(base, values)
         if isolation not in ISOLATION:
             raise ValueError(f"isolation must be one of {ISOLATION}, got {isolation!r}")
+        figures = functools.partial(point_figures, shift=shift, metrics=metrics)
         if backend == "fmu" and isolation != "none":
             scenario = _local_fmus(scenario, fmu_sha or {})
-            result = simulate_isolated(scenario, "fmu", Limits(wall_s=timeout),
-                                       warm=isolation == "warm")  # fmt: skip
+            result, found = summarize_isolated(scenario, figures, "fmu", Limits(wall_s=timeout),
+                                               warm=isolation == "warm")  # fmt: skip
         else:
             if backend == "fmu":
                 scenario = _local_fmus(scenario, fmu_sha or {})
+                slaves.KEEP_LOADED = True  # this process runs point after point of them
             deadline = _Deadline(timeout)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 plant, controller = make_slaves(scenario, backend)
                 result = master.run(scenario, plant, controller, progress=deadline)
+            found = figures(scenario, result) if result.error is None else None
         if isinstance(result.error, PointTimeoutError | FmuHangError):
             row.update(status="timeout", error=_one_line(result.error))
         elif result.error is not None:
             row.update(status="failed", error=_one_line(result.error))
+        elif isinstance(found, BaseException):  # the figures failed in the isolated child
+            row.update(status="failed", error=_one_line(found))
         else:
-            columns = {n: result.trace[:, k] for k, n in enumerate(master.SIGNALS)}
-            params = parameters_from_ports(plant_parameter_values(scenario))
-            shifts = shift_metrics(columns, params)["shifts"]
-            if shift >= len(shifts):
-                row.update(
-                    status="failed",
-                    error=f"the run had {len(shifts)} shift(s), the sweep reads shift {shift}",
-                )
-            else:
-                s = shifts[shift]
-                undefined = []
-                for m in metrics:
-                    if m.startswith("stage_"):
-                        row[m] = float(s["stages"].get(m[len("stage_") :], 0.0))
-                    elif s.get(m) is None:  # e.g. a shift the run ended before it completed
-                        undefined.append(m)
-                    else:
-                        row[m] = float(s[m])
-                if undefined:
-                    reason = s.get("reason") or s.get("outcome") or "not computed"
-                    what = ", ".join(undefined)
-                    row.update(status="failed", error=f"shift {shift}: {what} undefined: {reason}")
-                for f in FLAGS:
-                    row[f] = bool(s[f])
-                row["from_gear"], row["to_gear"] = s["from_gear"], s["to_gear"]
+            row.update(found)
     except Exception as exc:
         row.update(status="failed", error=_one_line(exc))
     row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def point_figures(scenario: Scenario, result, shift: int, metrics: tuple[str, ...]) -> dict:
+    """A finished run's part of its row: the sweep's metrics of shift `shift`, its flags and
+    gears (orchestration.metrics), or status "failed" with why a metric is undefined."""
+    from plant.ports import parameters_from_ports
+
+    from . import master
+    from .metrics import shift_metrics
+    from .runner import plant_parameter_values
+
+    columns = {n: result.trace[:, k] for k, n in enumerate(master.SIGNALS)}
+    params = parameters_from_ports(plant_parameter_values(scenario))
+    shifts = shift_metrics(columns, params)["shifts"]
+    if shift >= len(shifts):
+        why = f"the run had {len(shifts)} shift(s), the sweep reads shift {shift}"
+        return {"status": "failed", "error": why}
+    s = shifts[shift]
+    row: dict[str, Any] = {}
+    undefined = []
+    for m in metrics:
+        if m.startswith("stage_"):
+            row[m] = float(s["stages"].get(m[len("stage_") :], 0.0))
+        elif s.get(m) is None:  # e.g. a shift the run ended before it completed
+            undefined.append(m)
+        else:
+            row[m] = float(s[m])
+    if undefined:
+        reason = s.get("reason") or s.get("outcome") or "not computed"
+        what = ", ".join(undefined)
+        row.update(status="failed", error=f"shift {shift}: {what} undefined: {reason}")
+    for f in FLAGS:
+        row[f] = bool(s[f])
+    row["from_gear"], row["to_gear"] = s["from_gear"], s["to_gear"]
     return row
 
 
@@ -758,6 +775,8 @@ class SweepOutcome:
     failed: int  # failed or timed out in this run
     wall_s: float
     workers: int
+    startup_s: float = 0.0  # of wall_s: until the cluster was up and the FMUs delivered
+    last_s: float = 0.0  # of wall_s: until the last point's row was written (then: report)
 
     @property
     def points_per_s(self) -> float:
@@ -770,8 +789,9 @@ class FmuFilesPlugin(WorkerPlugin):
 
     name = "camt-fmus"
 
-    def __init__(self, files: dict[str, tuple[str, bytes]]) -> None:
+    def __init__(self, files: dict[str, tuple[str, bytes]], isolation: str = "warm") -> None:
         self.files = files  # sha256 → (file name, content)
+        self.isolation = isolation
 
     def setup(self, worker) -> None:
         root = Path(worker.local_directory) / "camt-fmus"
@@ -783,6 +803,13 @@ class FmuFilesPlugin(WorkerPlugin):
                 tmp.write_bytes(data)
                 tmp.replace(target)
             _WORKER_FMUS[sha] = str(target)
+        # what the first point would otherwise wait for, while the cluster starts up
+        if self.isolation == "warm":
+            from .isolation import prestart_warm_child
+
+            prestart_warm_child()
+        else:
+            from . import metrics, runner  # noqa: F401 - a point's imports
 
 
 def _fmu_payload(sweep: Sweep) -> tuple[dict[str, str], dict[str, tuple[str, bytes]]]:
@@ -833,21 +860,23 @@ def run_sweep(
     failed = 0
     t0 = time.perf_counter()
     n_workers = 0
+    marks = {"ready": t0, "last": t0}  # perf_counter when the cluster was up, the last row
     try:
         if todo:
             n_workers, failed = _run_on_dask(
                 sweep, todo, backend, timeout, fmu_sha, files, workers, scheduler, results, bar,
-                isolation,
+                isolation, marks,
             )  # fmt: skip
     finally:
         results.close()
     wall = time.perf_counter() - t0
     write_report(sweep, out)
-    return SweepOutcome(out, len(sweep.points), len(done), len(todo), failed, wall, n_workers)
+    return SweepOutcome(out, len(sweep.points), len(done), len(todo), failed, wall, n_workers,
+                        marks["ready"] - t0, marks["last"] - t0)  # fmt: skip
 
 
 def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, scheduler, results, bar,
-                 isolation="warm"):  # fmt: skip
+                 isolation="warm", marks=None):  # fmt: skip
     import logging
 
     import dask
@@ -869,8 +898,10 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
             client = Client(scheduler)
         try:
             if files:
-                client.register_plugin(FmuFilesPlugin(files))
+                client.register_plugin(FmuFilesPlugin(files, isolation))
             n_workers = len(client.scheduler_info().get("workers", {}))
+            marks = {} if marks is None else marks
+            marks["ready"] = time.perf_counter()
             futures = {}
             for i, values in todo:
                 fut = client.submit(
@@ -893,6 +924,7 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
                 failed += int(bad)
                 bar.update(bad)
                 fut.release()
+                marks["last"] = time.perf_counter()
         finally:
             client.close()
             if cluster is not None:

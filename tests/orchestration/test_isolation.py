@@ -378,3 +378,29 @@ def test_each_fault_is_contained_in_a_warm_child(scenario_file, monkeypatch, cle
     assert (fmu, call) == ("controller", "fmi2DoStep") and error.time == pytest.approx(T_FAULT)
     assert result.trace[-1, 0] == pytest.approx(T_FAULT, abs=1.5 * H)
     assert getattr(isolation._WARM, "child", None) is None  # retired
+
+
+def test_a_warm_childs_rows_are_reset_between_points(scenario_file, faulty_fmu, tmp_path,
+                                                    monkeypatch, clean):  # fmt: skip
+    """A sweep point's figures are computed in the warm child, which resets its rows after
+    reporting the point done (the parent reads none of them); a crash in the same child at
+    the next point then shows that point's rows only, none of the point before."""
+    from orchestration import isolation
+
+    native = tmp_path / "native.yaml"  # the faulty run with the project's controller FMU
+    native.write_text(scenario_file.read_text().replace(f"fmu: {faulty_fmu}, ", ""))
+    assert "fmu:" not in native.read_text()
+    isolation.close_warm_children()
+    try:
+        row = run_point(load(native), {}, "fmu", 60.0, 0, ("t_start",))
+        assert row["status"] == "ok", row
+        child = isolation._WARM.child
+        assert child.trace_clean  # the child reset the rows it did not send
+        _fault(monkeypatch, "segfault")
+        result = isolation.simulate_isolated(load(scenario_file))
+        assert isinstance(result.error, FmuCrashedError)
+        assert child.points == 2  # the crash was in the same child
+        assert result.trace[-1, 0] == pytest.approx(T_FAULT, abs=1.5 * H)
+        assert len(result.trace) == round(result.trace[-1, 0] / H) + 1
+    finally:
+        isolation.close_warm_children()
