@@ -3,10 +3,12 @@
 A sweep file (schema in scenarios/README.md, "Sweeps") names a base scenario, the parameters
 to vary (lists, ranges on a grid, or a Latin-hypercube sample with a seed), the shift metrics
 to collect and optional constraints. Every point is the base scenario with the point's values
-applied, run as its own task on Dask distributed: a `LocalCluster` of single-threaded process
-workers by default, or an existing cluster (`--scheduler tcp://host:port`).
+applied, run on Dask distributed — a `LocalCluster` of single-threaded process workers by
+default, or an existing cluster (`--scheduler tcp://host:port`) — one point per task, or
+isolated points in chunks of a few per task (chunk_size: a task's own cost is half a short
+point's).
 
-Results go to `DIR/results.csv`, one row per point, appended and flushed as each point
+Results go to `DIR/results.csv`, one row per point, appended and flushed as each task
 finishes, so that an interrupted sweep keeps what finished and `--resume` skips it (points
 are identified by a hash of their parameter values). A point that fails — a slave error, its
 timeout, a worker process that died — is a row with its status and error; the sweep goes on.
@@ -662,7 +664,12 @@ class ResultsFile:
         os.fsync(self._f.fileno())
 
     def append(self, row: dict) -> None:
-        self._w.writerow([_cell(row.get(c)) for c in self.columns])
+        self.append_all([row])
+
+    def append_all(self, rows: list[dict]) -> None:
+        """The rows, then one flush and fsync (a chunk's rows arrive together)."""
+        for row in rows:
+            self._w.writerow([_cell(row.get(c)) for c in self.columns])
         self._flush()
 
     def close(self) -> None:
@@ -777,6 +784,9 @@ class SweepOutcome:
     workers: int
     startup_s: float = 0.0  # of wall_s: until the cluster was up and the FMUs delivered
     last_s: float = 0.0  # of wall_s: until the last point's row was written (then: report)
+    #: CPU time of this process (the client; with a LocalCluster, the scheduler too) from
+    #: the cluster up to the last row: what the sweep's own bookkeeping costs the points
+    points_cpu_s: float = 0.0
 
     @property
     def points_per_s(self) -> float:
@@ -860,7 +870,8 @@ def run_sweep(
     failed = 0
     t0 = time.perf_counter()
     n_workers = 0
-    marks = {"ready": t0, "last": t0}  # perf_counter when the cluster was up, the last row
+    # perf_counter (and process_time) when the cluster was up, when the last row was written
+    marks = {"ready": t0, "last": t0, "ready_cpu": 0.0, "last_cpu": 0.0}
     try:
         if todo:
             n_workers, failed = _run_on_dask(
@@ -872,7 +883,8 @@ def run_sweep(
     wall = time.perf_counter() - t0
     write_report(sweep, out)
     return SweepOutcome(out, len(sweep.points), len(done), len(todo), failed, wall, n_workers,
-                        marks["ready"] - t0, marks["last"] - t0)  # fmt: skip
+                        marks["ready"] - t0, marks["last"] - t0,
+                        marks["last_cpu"] - marks["ready_cpu"])  # fmt: skip
 
 
 def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, scheduler, results, bar,
@@ -883,7 +895,11 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+    # the workers' statistical profiler samples every thread every 10 ms: ~15 ms of a
+    # worker's CPU per point, for a dashboard a LocalCluster does not even serve
+    config = {"distributed.scheduler.allowed-failures": 1,
+              "distributed.worker.profile.enabled": False}  # fmt: skip
+    with dask.config.set(config):
         if scheduler is None:
             n = workers or os.cpu_count() or 1
             cluster = LocalCluster(
@@ -901,35 +917,63 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
                 client.register_plugin(FmuFilesPlugin(files, isolation))
             n_workers = len(client.scheduler_info().get("workers", {}))
             marks = {} if marks is None else marks
-            marks["ready"] = time.perf_counter()
+            marks["ready"], marks["ready_cpu"] = time.perf_counter(), time.process_time()
+            size = chunk_size(
+                len(todo), max(n_workers, 1), isolation if backend == "fmu" else "none"
+            )
             futures = {}
-            for i, values in todo:
+            for k in range(0, len(todo), size):
+                chunk = todo[k : k + size]
+                ids = [point_id(values) for _, values in chunk]
+                key = f"camt-point-{ids[0]}" if size == 1 else f"camt-points-{'-'.join(ids)}"
                 fut = client.submit(
-                    run_point, sweep.base, values, backend, timeout, sweep.shift, sweep.metrics,
-                    fmu_sha, isolation, key=f"camt-point-{point_id(values)}", pure=False,
+                    run_points, sweep.base, [values for _, values in chunk], backend, timeout,
+                    sweep.shift, sweep.metrics, fmu_sha, isolation, key=key, pure=False,
                     retries=0,
                 )  # fmt: skip
-                futures[fut] = (i, values)
+                futures[fut] = chunk
             failed = 0
             for fut in as_completed(futures):
-                i, values = futures[fut]
+                chunk = futures[fut]
                 try:
-                    row = fut.result()
+                    rows = fut.result()
                 except Exception as exc:  # the worker died under the point (KilledWorker), ...
-                    row = {"status": "failed", "error": f"worker lost: {_one_line(exc)}"}
-                row.update(id=point_id(values), point=i, **values)
-                judge(sweep, row)
-                results.append(row)
-                bad = row["status"] != "ok"
-                failed += int(bad)
-                bar.update(bad)
+                    rows = [{"status": "failed", "error": f"worker lost: {_one_line(exc)}"}
+                            for _ in chunk]  # fmt: skip
+                for (i, values), row in zip(chunk, rows, strict=True):
+                    row.update(id=point_id(values), point=i, **values)
+                    judge(sweep, row)
+                    bad = row["status"] != "ok"
+                    failed += int(bad)
+                    bar.update(bad)
+                results.append_all(rows)
                 fut.release()
-                marks["last"] = time.perf_counter()
+                marks["last"], marks["last_cpu"] = time.perf_counter(), time.process_time()
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
     return n_workers, failed
+
+
+#: the most points one Dask task runs (isolated points only, see chunk_size)
+MAX_CHUNK = 8
+
+
+def chunk_size(n_points: int, n_workers: int, isolation: str) -> int:
+    """Points per Dask task. A task costs the scheduler, the client and the worker ~25-60 ms
+    of CPU (measured, make bench-sweep), half a short point: isolated points (a point cannot
+    take its worker down) go in chunks of up to MAX_CHUNK, keeping ≥ 4 tasks per worker for
+    the balance at the end. In-process points go one per task: a crash kills the worker, and
+    Dask's retry of the task would re-run — and report lost — every point in it."""
+    if isolation == "none":
+        return 1
+    return max(1, min(MAX_CHUNK, n_points // (4 * n_workers)))
+
+
+def run_points(base: Scenario, points: list[dict], *args) -> list[dict]:
+    """run_point for each of `points` in turn (one Dask task: see chunk_size)."""
+    return [run_point(base, values, *args) for values in points]
 
 
 def run_points_locally(sweep: Sweep, backend: str = "monolithic") -> list[dict]:
