@@ -3,10 +3,12 @@
 A sweep file (schema in scenarios/README.md, "Sweeps") names a base scenario, the parameters
 to vary (lists, ranges on a grid, or a Latin-hypercube or Sobol sample with a seed), the shift
 metrics to collect and optional constraints. Every point is the base scenario with the point's
-values applied, run as its own task on Dask distributed: a `LocalCluster` of single-threaded process
-workers by default, or an existing cluster (`--scheduler tcp://host:port`).
+values applied, run on Dask distributed — a `LocalCluster` of single-threaded process workers by
+default, or an existing cluster (`--scheduler tcp://host:port`) — one point per task, or
+isolated points in chunks of a few per task (chunk_size: a task's own cost is half a short
+point's).
 
-Results go to `DIR/results.csv`, one row per point, appended and flushed as each point
+Results go to `DIR/results.csv`, one row per point, appended and flushed as each task
 finishes, so that an interrupted sweep keeps what finished and `--resume` skips it (points
 are identified by a hash of their parameter values). A point that fails — a slave error, its
 timeout, a worker process that died — is a row with its status and error; the sweep goes on.
@@ -551,14 +553,16 @@ def run_point(
     warm
     child that runs the worker's points one after another, see ISOLATION): a point whose
     FMU crashes, hangs or blows up its memory is a failed (or timed-out) row, and the worker,
-    which never loads an FMU itself, goes on with the next point."""
+    which never loads an FMU itself, goes on with the next point. The child computes the
+    point's metrics too (point_figures), so that only the row's figures cross, not the trace.
+    In-process (isolation "none"), the worker keeps the FMU libraries loaded from point to
+    point (slaves.KEEP_LOADED; each point still gets fresh instances)."""
+    import functools
     import warnings
 
-    from camt.orchestration.cosim import master
-    from camt.orchestration.metrics.shift import shift_metrics
-    from camt.orchestration.running.runner import make_slaves, plant_parameter_values
-    from camt.orchestration.safety.isolation import FmuHangError, Limits, simulate_isolated
-    from camt.plant.ports import parameters_from_ports
+    from camt.orchestration.cosim import master, slaves
+    from camt.orchestration.running.runner import make_slaves
+    from camt.orchestration.safety.isolation import FmuHangError, Limits, summarize_isolated
 
     t0 = time.perf_counter()
     row: dict[str, Any] = {"status": "ok", "error": "", "worker": _worker_name()}
@@ -566,51 +570,66 @@ def run_point(
         scenario = apply(base, values)
         if isolation not in ISOLATION:
             raise ValueError(f"isolation must be one of {ISOLATION}, got {isolation!r}")
+        figures = functools.partial(point_figures, shift=shift, metrics=metrics)
         if backend == "fmu" and isolation != "none":
             scenario = _local_fmus(scenario, fmu_sha or {})
-            result = simulate_isolated(scenario, "fmu", Limits(wall_s=timeout),
-                                       warm=isolation == "warm")  # fmt: skip
+            result, found = summarize_isolated(scenario, figures, "fmu", Limits(wall_s=timeout),
+                                               warm=isolation == "warm")  # fmt: skip
         else:
             if backend == "fmu":
                 scenario = _local_fmus(scenario, fmu_sha or {})
+                slaves.KEEP_LOADED = True  # this process runs point after point of them
             deadline = _Deadline(timeout)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 plant, controller = make_slaves(scenario, backend)
                 result = master.run(scenario, plant, controller, progress=deadline)
+            found = figures(scenario, result) if result.error is None else None
         if isinstance(result.error, PointTimeoutError | FmuHangError):
             row.update(status="timeout", error=_one_line(result.error))
         elif result.error is not None:
             row.update(status="failed", error=_one_line(result.error))
+        elif isinstance(found, BaseException):  # the figures failed in the isolated child
+            row.update(status="failed", error=_one_line(found))
         else:
-            columns = {n: result.trace[:, k] for k, n in enumerate(master.SIGNALS)}
-            params = parameters_from_ports(plant_parameter_values(scenario))
-            shifts = shift_metrics(columns, params)["shifts"]
-            if shift >= len(shifts):
-                row.update(
-                    status="failed",
-                    error=f"the run had {len(shifts)} shift(s), the sweep reads shift {shift}",
-                )
-            else:
-                s = shifts[shift]
-                undefined = []
-                for m in metrics:
-                    if m.startswith("stage_"):
-                        row[m] = float(s["stages"].get(m[len("stage_") :], 0.0))
-                    elif s.get(m) is None:  # e.g. a shift the run ended before it completed
-                        undefined.append(m)
-                    else:
-                        row[m] = float(s[m])
-                if undefined:
-                    reason = s.get("reason") or s.get("outcome") or "not computed"
-                    what = ", ".join(undefined)
-                    row.update(status="failed", error=f"shift {shift}: {what} undefined: {reason}")
-                for f in FLAGS:
-                    row[f] = bool(s[f])
-                row["from_gear"], row["to_gear"] = s["from_gear"], s["to_gear"]
+            row.update(found)
     except Exception as exc:
         row.update(status="failed", error=_one_line(exc))
     row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def point_figures(scenario: Scenario, result, shift: int, metrics: tuple[str, ...]) -> dict:
+    """A finished run's part of its row: the sweep's metrics of shift `shift`, its flags and
+    gears (camt.orchestration.metrics.shift), or status "failed" with why a metric is undefined."""
+    from camt.orchestration.cosim import master
+    from camt.orchestration.metrics.shift import shift_metrics
+    from camt.orchestration.running.runner import plant_parameter_values
+    from camt.plant.ports import parameters_from_ports
+
+    columns = {n: result.trace[:, k] for k, n in enumerate(master.SIGNALS)}
+    params = parameters_from_ports(plant_parameter_values(scenario))
+    shifts = shift_metrics(columns, params)["shifts"]
+    if shift >= len(shifts):
+        why = f"the run had {len(shifts)} shift(s), the sweep reads shift {shift}"
+        return {"status": "failed", "error": why}
+    s = shifts[shift]
+    row: dict[str, Any] = {}
+    undefined = []
+    for m in metrics:
+        if m.startswith("stage_"):
+            row[m] = float(s["stages"].get(m[len("stage_") :], 0.0))
+        elif s.get(m) is None:  # e.g. a shift the run ended before it completed
+            undefined.append(m)
+        else:
+            row[m] = float(s[m])
+    if undefined:
+        reason = s.get("reason") or s.get("outcome") or "not computed"
+        what = ", ".join(undefined)
+        row.update(status="failed", error=f"shift {shift}: {what} undefined: {reason}")
+    for f in FLAGS:
+        row[f] = bool(s[f])
+    row["from_gear"], row["to_gear"] = s["from_gear"], s["to_gear"]
     return row
 
 
@@ -669,7 +688,12 @@ class ResultsFile:
         os.fsync(self._f.fileno())
 
     def append(self, row: dict) -> None:
-        self._w.writerow([_cell(row.get(c)) for c in self.columns])
+        self.append_all([row])
+
+    def append_all(self, rows: list[dict]) -> None:
+        """The rows, then one flush and fsync (a chunk's rows arrive together)."""
+        for row in rows:
+            self._w.writerow([_cell(row.get(c)) for c in self.columns])
         self._flush()
 
     def close(self) -> None:
@@ -771,6 +795,11 @@ class SweepOutcome:
     failed: int  # failed or timed out in this run
     wall_s: float
     workers: int
+    startup_s: float = 0.0  # of wall_s: until the cluster was up and the FMUs delivered
+    last_s: float = 0.0  # of wall_s: until the last point's row was written (then: report)
+    #: CPU time of this process (the client; with a LocalCluster, the scheduler too) from
+    #: the cluster up to the last row: what the sweep's own bookkeeping costs the points
+    points_cpu_s: float = 0.0
 
     @property
     def points_per_s(self) -> float:
@@ -783,8 +812,9 @@ class FmuFilesPlugin(WorkerPlugin):
 
     name = "camt-fmus"
 
-    def __init__(self, files: dict[str, tuple[str, bytes]]) -> None:
+    def __init__(self, files: dict[str, tuple[str, bytes]], isolation: str = "warm") -> None:
         self.files = files  # sha256 → (file name, content)
+        self.isolation = isolation
 
     def setup(self, worker) -> None:
         root = Path(worker.local_directory) / "camt-fmus"
@@ -796,6 +826,15 @@ class FmuFilesPlugin(WorkerPlugin):
                 tmp.write_bytes(data)
                 tmp.replace(target)
             _WORKER_FMUS[sha] = str(target)
+        # what the first point would otherwise wait for, while the cluster starts up
+        if self.isolation == "warm":
+            from camt.orchestration.safety.isolation import prestart_warm_child
+
+            prestart_warm_child()
+        else:
+            # a point's imports
+            from camt.orchestration.metrics import shift  # noqa: F401
+            from camt.orchestration.running import runner  # noqa: F401
 
 
 def _fmu_payload(sweep: Sweep) -> tuple[dict[str, str], dict[str, tuple[str, bytes]]]:
@@ -846,28 +885,36 @@ def run_sweep(
     failed = 0
     t0 = time.perf_counter()
     n_workers = 0
+    # perf_counter (and process_time) when the cluster was up, when the last row was written
+    marks = {"ready": t0, "last": t0, "ready_cpu": 0.0, "last_cpu": 0.0}
     try:
         if todo:
             n_workers, failed = _run_on_dask(
                 sweep, todo, backend, timeout, fmu_sha, files, workers, scheduler, results, bar,
-                isolation,
+                isolation, marks,
             )  # fmt: skip
     finally:
         results.close()
     wall = time.perf_counter() - t0
     write_report(sweep, out)
-    return SweepOutcome(out, len(sweep.points), len(done), len(todo), failed, wall, n_workers)
+    return SweepOutcome(out, len(sweep.points), len(done), len(todo), failed, wall, n_workers,
+                        marks["ready"] - t0, marks["last"] - t0,
+                        marks["last_cpu"] - marks["ready_cpu"])  # fmt: skip
 
 
 def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, scheduler, results, bar,
-                 isolation="warm"):  # fmt: skip
+                 isolation="warm", marks=None):  # fmt: skip
     import logging
 
     import dask
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+    # the workers' statistical profiler samples every thread every 10 ms: ~15 ms of a
+    # worker's CPU per point, for a dashboard a LocalCluster does not even serve
+    config = {"distributed.scheduler.allowed-failures": 1,
+              "distributed.worker.profile.enabled": False}  # fmt: skip
+    with dask.config.set(config):
         if scheduler is None:
             n = workers or os.cpu_count() or 1
             cluster = LocalCluster(
@@ -882,35 +929,66 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
             client = Client(scheduler)
         try:
             if files:
-                client.register_plugin(FmuFilesPlugin(files))
+                client.register_plugin(FmuFilesPlugin(files, isolation))
             n_workers = len(client.scheduler_info().get("workers", {}))
+            marks = {} if marks is None else marks
+            marks["ready"], marks["ready_cpu"] = time.perf_counter(), time.process_time()
+            size = chunk_size(
+                len(todo), max(n_workers, 1), isolation if backend == "fmu" else "none"
+            )
             futures = {}
-            for i, values in todo:
+            for k in range(0, len(todo), size):
+                chunk = todo[k : k + size]
+                ids = [point_id(values) for _, values in chunk]
+                key = f"camt-point-{ids[0]}" if size == 1 else f"camt-points-{'-'.join(ids)}"
                 fut = client.submit(
-                    run_point, sweep.base, values, backend, timeout, sweep.shift, sweep.metrics,
-                    fmu_sha, isolation, key=f"camt-point-{point_id(values)}", pure=False,
+                    run_points, sweep.base, [values for _, values in chunk], backend, timeout,
+                    sweep.shift, sweep.metrics, fmu_sha, isolation, key=key, pure=False,
                     retries=0,
                 )  # fmt: skip
-                futures[fut] = (i, values)
+                futures[fut] = chunk
             failed = 0
             for fut in as_completed(futures):
-                i, values = futures[fut]
+                chunk = futures[fut]
                 try:
-                    row = fut.result()
+                    rows = fut.result()
                 except Exception as exc:  # the worker died under the point (KilledWorker), ...
-                    row = {"status": "failed", "error": f"worker lost: {_one_line(exc)}"}
-                row.update(id=point_id(values), point=i, **values)
-                judge(sweep, row)
-                results.append(row)
-                bad = row["status"] != "ok"
-                failed += int(bad)
-                bar.update(bad)
+                    rows = [{"status": "failed", "error": f"worker lost: {_one_line(exc)}"}
+                            for _ in chunk]  # fmt: skip
+                for (i, values), row in zip(chunk, rows, strict=True):
+                    row.update(id=point_id(values), point=i, **values)
+                    judge(sweep, row)
+                    bad = row["status"] != "ok"
+                    failed += int(bad)
+                    bar.update(bad)
+                results.append_all(rows)
                 fut.release()
+                marks["last"], marks["last_cpu"] = time.perf_counter(), time.process_time()
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
     return n_workers, failed
+
+
+#: the most points one Dask task runs (isolated points only, see chunk_size)
+MAX_CHUNK = 8
+
+
+def chunk_size(n_points: int, n_workers: int, isolation: str) -> int:
+    """Points per Dask task. A task costs the scheduler, the client and the worker ~25-60 ms
+    of CPU (measured, make bench-sweep), half a short point: isolated points (a point cannot
+    take its worker down) go in chunks of up to MAX_CHUNK, keeping ≥ 4 tasks per worker for
+    the balance at the end. In-process points go one per task: a crash kills the worker, and
+    Dask's retry of the task would re-run — and report lost — every point in it."""
+    if isolation == "none":
+        return 1
+    return max(1, min(MAX_CHUNK, n_points // (4 * n_workers)))
+
+
+def run_points(base: Scenario, points: list[dict], *args) -> list[dict]:
+    """run_point for each of `points` in turn (one Dask task: see chunk_size)."""
+    return [run_point(base, values, *args) for values in points]
 
 
 def run_points_locally(sweep: Sweep, backend: str = "monolithic") -> list[dict]:
