@@ -8,7 +8,8 @@ process: the only check that loads the binary):
 
 * errors: an archive orchestration.fmu_archive refuses (unsafe paths, zip bombs, limits), a
   checksum other than the one required, a modelDescription that is not well-formed, declares
-  a DOCTYPE or fails the FMI 2.0 schema, not FMI 2.0, no co-simulation, a modelIdentifier
+  a DOCTYPE or fails the FMI 2.0 / 3.0 schema, neither FMI 2.0 nor 3.0, no co-simulation,
+  a modelIdentifier
   that is not a C identifier (it names the binary: a path would leave the folder), no binary
   for this platform, a required contract port (or the plant's `initial_*` parameters)
   missing, or with another causality, type or unit, two contract ports on one FMU variable
@@ -45,6 +46,16 @@ from plant.ports import PORTS as PLANT_PORTS
 from .fmu_archive import DEFAULT_LIMITS, ArchiveLimits, FmuArchiveError
 from .fmu_archive import read_model_description as read_archive
 from .slaves import ROLES
+
+#: the contract's port types of the FMI 3.0 types (FMI 2.0 types are the contract's own)
+_FMI3_AS_CONTRACT = {"Float64": "Real", "Int32": "Integer"}
+
+
+def contract_type(fmi_type: str) -> str:
+    """The contract's name (Real, Integer, Boolean, ...) of an FMI 2.0 or 3.0 variable type:
+    FMI 3.0 Float64 is a Real and Int32 an Integer; any other FMI 3 type (Float32, Int64 ...)
+    keeps its name, and so fits no contract port."""
+    return _FMI3_AS_CONTRACT.get(fmi_type, fmi_type)
 
 
 @dataclass(frozen=True)
@@ -143,7 +154,7 @@ def check_fmu(
         return report
     report.facts["modelIdentifier"] = cs.modelIdentifier
     report.facts["sha256"] = info.sha256
-    binary = _binary(cs.modelIdentifier)
+    binary = _binary(cs.modelIdentifier, md.fmiVersion)
     if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", cs.modelIdentifier or ""):
         what = f"modelIdentifier {cs.modelIdentifier!r} is not a C identifier"
         add(Finding("error", None, f"{what}: it names the binary, it must not be a path"))
@@ -194,7 +205,7 @@ def check_fmu(
                     f"causality {v.causality!r}, the contract needs {port.causality!r}",
                 )
             )
-        if v.type != port.type:
+        if contract_type(v.type) != port.type:
             add(Finding("error", label, f"type {v.type}, the contract needs {port.type}"))
         unit = getattr(v, "unit", None) or (v.declaredType.unit if v.declaredType else None)
         if port.type == "Real" and port.unit:
@@ -223,7 +234,7 @@ def check_fmu(
         name = port_map.get(port.name, port.name)
         label = port.name if name == port.name else f"{port.name} -> {name}"
         v = variables.get(name)
-        if v is None or v.causality != "parameter" or v.type != port.type:
+        if v is None or v.causality != "parameter" or contract_type(v.type) != port.type:
             missing_parameters.add(port.name)
             found = "missing" if v is None else f"{v.causality} {v.type}"
             add(Finding("error", label, f"{found}: the {role} contract needs parameter "
@@ -323,7 +334,7 @@ def parameter_name_problem(
         kind = "" if v is None else f" ({name!r} is an {v.causality})"
         mapped = f" (the port map's name for {key!r})" if name != key else ""
         return f"{fmu} has no parameter {name!r}{mapped}{kind}{_suggest(name, own)}"
-    problem = parameter_problem(v.type, value)
+    problem = parameter_problem(contract_type(v.type), value)
     return None if problem is None else f"{fmu}: {name!r}: {problem}"
 
 
@@ -338,11 +349,13 @@ def _fmpy_problems(xml: bytes) -> list[str]:
         return list(validate_fmu(folder))
 
 
-def _binary(model_identifier: str | None) -> str:
-    """The archive entry of the shared library fmpy loads on this platform."""
-    from fmpy import platform, sharedLibraryExtension
+def _binary(model_identifier: str | None, fmi_version: str = "2.0") -> str:
+    """The archive entry of the shared library fmpy loads on this platform (FMI 3.0 names
+    the folder by the platform tuple, x86_64-linux; FMI 2.0 by linux64)."""
+    from fmpy import platform, platform_tuple, sharedLibraryExtension
 
-    return f"binaries/{platform}/{model_identifier}{sharedLibraryExtension}"
+    folder = platform_tuple if str(fmi_version).startswith("3") else platform
+    return f"binaries/{folder}/{model_identifier}{sharedLibraryExtension}"
 
 
 def _parse(xml: bytes) -> tuple[Any, str | None]:
@@ -372,10 +385,10 @@ def _parse(xml: bytes) -> tuple[Any, str | None]:
     if root.tag != "fmiModelDescription":
         return None, f"root element <{root.tag}>, expected <fmiModelDescription>"
     version = root.get("fmiVersion")
-    if version != "2.0":
+    if version not in ("2.0", "3.0"):
         shown = "no fmiVersion" if version is None else f"FMI {version}"
-        return None, f"{shown}: this master drives FMI 2.0 co-simulation"
-    problem = _structure_problem(root)
+        return None, f"{shown}: this master drives FMI 2.0 and 3.0 co-simulation"
+    problem = _structure_problem(root) if version == "2.0" else _structure_problem_fmi3(root)
     if problem is not None:
         return None, problem
     with tempfile.TemporaryDirectory(prefix="camt_md_") as folder:
@@ -385,7 +398,7 @@ def _parse(xml: bytes) -> tuple[Any, str | None]:
         except ValidationError as exc:
             problems = "; ".join(exc.problems[:3])
             more = f" (and {len(exc.problems) - 3} more)" if len(exc.problems) > 3 else ""
-            return None, f"does not validate against the FMI 2.0 schema: {problems}{more}"
+            return None, f"does not validate against the FMI {version} schema: {problems}{more}"
         except etree.XMLSyntaxError as exc:
             return None, f"not well-formed XML: {exc}"
         except Exception as exc:  # fmpy's own checks past the schema raise bare Exceptions
@@ -416,6 +429,22 @@ def parameter_problem(type_: str, value: object) -> str | None:
     if type_ == "Boolean":
         return None if is_bool else f"a Boolean parameter takes true or false, not {value!r}"
     return f"a {type_} parameter cannot be set from a scenario"
+
+
+def _structure_problem_fmi3(root) -> str | None:
+    """FMI 3.0 ModelStructure value references that name no variable (dependencies are by
+    value reference in FMI 3, not by index)."""
+    known = {v.get("valueReference") for v in root.iterfind("ModelVariables/*")}
+    for unknown in root.iterfind("ModelStructure/*"):
+        if unknown.get("valueReference") is None:  # not an FMI 3 element: the schema says so
+            continue
+        where = f"ModelStructure/{unknown.tag}"
+        tokens = [unknown.get("valueReference", ""), *(unknown.get("dependencies") or "").split()]
+        for token in tokens:
+            if token not in known:
+                return (f"{where} (line {unknown.sourceline}): {token!r} is not the value "
+                        "reference of a variable")  # fmt: skip
+    return None
 
 
 def _structure_problem(root) -> str | None:

@@ -253,8 +253,26 @@ FMI_CALLS = (
     None, "dlopen", "fmi2Instantiate", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
     "fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean", "fmi2ExitInitializationMode",
     "fmi2GetReal", "fmi2GetInteger", "fmi2DoStep", "fmi2Terminate", "fmi2FreeInstance",
+    "fmi3InstantiateCoSimulation", "fmi3EnterInitializationMode", "fmi3SetFloat64",
+    "fmi3SetInt32", "fmi3SetBoolean", "fmi3ExitInitializationMode", "fmi3GetFloat64",
+    "fmi3GetInt32", "fmi3DoStep", "fmi3Terminate", "fmi3FreeInstance", "fmi3EnterEventMode",
+    "fmi3UpdateDiscreteStates", "fmi3EnterStepMode", "fmi3SetInt64",
 )  # fmt: skip
 _CALL = {name: k for k, name in enumerate(FMI_CALLS) if name}
+#: the FMI 3 call that takes each FMI 2 call's place (fmi2SetupExperiment has none: its
+#: start and stop time go to fmi3EnterInitializationMode)
+FMI3_CALL = {
+    "fmi2Instantiate": "fmi3InstantiateCoSimulation", "fmi2SetupExperiment": None,
+    "fmi2EnterInitializationMode": "fmi3EnterInitializationMode",
+    "fmi2SetReal": "fmi3SetFloat64", "fmi2SetInteger": "fmi3SetInt32",
+    "fmi2SetBoolean": "fmi3SetBoolean", "fmi2ExitInitializationMode": "fmi3ExitInitializationMode",
+    "fmi2GetReal": "fmi3GetFloat64", "fmi2GetInteger": "fmi3GetInt32", "fmi2DoStep": "fmi3DoStep",
+    "fmi2Terminate": "fmi3Terminate", "fmi2FreeInstance": "fmi3FreeInstance",
+}  # fmt: skip
+#: the FMI types of a variable that the contract calls Real (FMI 2: Real; FMI 3: Float64)
+REAL_TYPES = ("Real", "Float64")
+#: the FMI 3 types a contract port may have: Real -> Float64, Integer -> Int32
+_FMI3_PORT_TYPES = ("Float64", "Int32")
 
 
 class Heartbeat:
@@ -455,7 +473,8 @@ _LOGGER_WITH_ARGUMENT = ctypes.CFUNCTYPE(
 
 
 class FmuSlave:
-    """An FMU driven through fmpy's FMU2Slave, with the contract's port order.
+    """An FMU (FMI 2.0 or 3.0 co-simulation) driven through fmpy's FMU2Slave or FMU3Slave,
+    with the contract's port order.
 
     Args:
         path: the FMU.
@@ -476,17 +495,38 @@ class FmuSlave:
     ports, then the Integer ones: fmi2SetReal reads its leading part in place), `outputs`
     the float64 buffer of the outputs in port order (fmi2GetReal writes it in place),
     `push()` sets the inputs, `advance(t, h)` is push + step.
+
+    FMI 3.0 (the modelDescription's fmiVersion): the same interface over fmi3SetFloat64 /
+    fmi3SetInt32 / fmi3GetFloat64 / fmi3GetInt32 / fmi3DoStep, start and stop time given to
+    fmi3EnterInitializationMode; the port variables must be Float64 (a contract Real) or
+    Int32 (a contract Integer). The per-step calls are ctypes closures: the C exchange helper
+    and the master's C segment loop are for FMI 2 binaries, so a run with an FMI 3 slave
+    steps in the master's Python loop (bit for bit the same algorithm). With
+    ``early_return=True`` the instance is made with earlyReturnAllowed and eventModeUsed, and
+    :meth:`step_to_event` / :meth:`event_iteration` give the master the FMU's early returns
+    (``events: align``, orchestration.master).
     """
 
     def __init__(
-        self, path, role: str, parameters: dict, port_map: dict, name: str, undriven=()
+        self,
+        path,
+        role: str,
+        parameters: dict,
+        port_map: dict,
+        name: str,
+        undriven=(),
+        early_return: bool = False,
     ) -> None:
         from fmpy import read_model_description
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
         self.name = name
         self.path = path
         self.md = read_model_description(str(path))
+        self.fmi_version = 3 if str(self.md.fmiVersion).startswith("3") else 2
+        self.early_return = bool(early_return)
+        if self.early_return and self.fmi_version != 3:
+            what = "early return needs an FMI 3.0 FMU (earlyReturnAllowed), this one is FMI 2.0"
+            raise SlaveError(name, "instantiate", 0.0, "refused", what)
         if _is_python_fmu(self.md):
             _PYTHON_FMU_LOADED[0] = True
         self.log: list[str] = []
@@ -508,6 +548,14 @@ class FmuSlave:
         present = [k for k, p in enumerate(outputs) if rename(p.name) in self._variables]
         self.absent_inputs = tuple(p.name for k, p in enumerate(inputs) if k not in driven)
         self.absent_outputs = tuple(p.name for k, p in enumerate(outputs) if k not in present)
+        port_variables = [self._variables[rename(p.name)] for p in (*inputs, *outputs)
+                          if rename(p.name) in self._variables]  # fmt: skip
+        if self.fmi_version == 3:
+            for v in port_variables:
+                if v.type not in _FMI3_PORT_TYPES:
+                    what = (f"variable {v.name!r} is {v.type}: an FMI 3 port must be Float64 "
+                            "(a contract Real) or Int32 (a contract Integer)")  # fmt: skip
+                    raise SlaveError(name, "instantiate", 0.0, "refused", what)
         self._layout([self._variables[rename(inputs[k].name)] for k in driven],
                      [self._variables[rename(outputs[k].name)] for k in present])  # fmt: skip
         # the transfer order in terms of the contract's inputs (an undriven one has no place)
@@ -533,6 +581,16 @@ class FmuSlave:
             if sink is not None:
                 sink(name, line)
 
+        if self.fmi_version == 3:
+            self._instantiate_fmi3(logger)
+        else:
+            self._instantiate_fmi2(logger)
+        self._bind_hot_path()
+
+    def _instantiate_fmi2(self, logger) -> None:
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+        name = self.name
         callbacks = fmi2CallbackFunctions()
         if _FIRST_VARARG_IN_REGISTER:
             self._logger = _LOGGER_WITH_ARGUMENT(logger)  # a reference: C holds a pointer
@@ -553,7 +611,33 @@ class FmuSlave:
             lambda: self._fmu.instantiate(callbacks=callbacks, loggingOn=True),
             "fmi2Instantiate",
         )
-        self._bind_hot_path()
+
+    def _instantiate_fmi3(self, logger) -> None:
+        """fmi3InstantiateCoSimulation; its log callback has no variadic part (the message is
+        formatted by the FMU)."""
+        from fmpy.fmi3 import FMU3Slave
+
+        def log_message(_env, status, category, message):
+            logger(_env, None, status, category, message)
+
+        self._logger = log_message  # fmpy keeps the ctypes wrapper; this keeps the closure
+        self._beat("dlopen")  # loading the binary runs its static constructors
+        self._fmu = FMU3Slave(
+            guid=self.md.guid,
+            unzipDirectory=self._unzipdir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=self.name,
+        )
+        early = self.early_return
+        self._call(
+            "instantiate",
+            0.0,
+            lambda: self._fmu.instantiate(
+                loggingOn=True, eventModeUsed=early, earlyReturnAllowed=early,
+                logMessage=log_message,
+            ),
+            "fmi2Instantiate",
+        )  # fmt: skip
 
     def _layout(self, inputs: list, outputs: list) -> None:
         """The transfer buffers and value-reference arrays, allocated once.
@@ -564,19 +648,19 @@ class FmuSlave:
         (reading a variable twice is legal and has no effect), and the values that
         fmi2GetInteger returns then overwrite those places.
         """
-        real_in = [k for k, v in enumerate(inputs) if v.type == "Real"]
-        int_in = [k for k, v in enumerate(inputs) if v.type != "Real"]
+        real_in = [k for k, v in enumerate(inputs) if v.type in REAL_TYPES]
+        int_in = [k for k, v in enumerate(inputs) if v.type not in REAL_TYPES]
         self.input_order = np.array(real_in + int_in, dtype=np.intp)
         self.inputs = np.zeros(len(inputs))
         self._n_in_real = len(real_in)
         self._vr_in_real = np.array([inputs[k].valueReference for k in real_in], np.uint32)
         self._vr_in_int = np.array([inputs[k].valueReference for k in int_in], np.uint32)
         self._in_int = np.zeros(len(int_in), np.int32)
-        real_out = [k for k, v in enumerate(outputs) if v.type == "Real"]
-        int_out = [k for k, v in enumerate(outputs) if v.type != "Real"]
+        real_out = [k for k, v in enumerate(outputs) if v.type in REAL_TYPES]
+        int_out = [k for k, v in enumerate(outputs) if v.type not in REAL_TYPES]
         stand_in = outputs[real_out[0]].valueReference if real_out else 0
         self._vr_out_real = np.array(
-            [v.valueReference if v.type == "Real" else stand_in for v in outputs], np.uint32
+            [v.valueReference if v.type in REAL_TYPES else stand_in for v in outputs], np.uint32
         )
         self._n_out_real = len(outputs) if real_out else 0
         self._out_real_positions = real_out
@@ -623,6 +707,10 @@ class FmuSlave:
         argtypes for its two doubles. Every status is checked (anything worse than Warning
         fails); the heartbeat gets the call's code before each call.
         """
+        if self.fmi_version == 3:
+            self._bind_hot_path_fmi3()
+            self._scatter_absent()
+            return
         fmu = self._fmu
         lib = ctypes.CDLL(fmu.dll._name, handle=fmu.dll._handle)
         comp = ctypes.c_void_p(fmu.component)
@@ -732,6 +820,202 @@ class FmuSlave:
         self._bind_native_exchange(lib, comp)
         self._scatter_absent()
 
+    def _bind_hot_path_fmi3(self) -> None:
+        """The per-step calls of an FMI 3 FMU: fmi3SetFloat64 / fmi3SetInt32 /
+        fmi3DoStep / fmi3GetFloat64 / fmi3GetInt32 with prebuilt ctypes arguments, as
+        :meth:`_bind_hot_path` does for FMI 2 (same buffers, same set-on-change of the
+        Integer inputs, same status rule: anything worse than Warning fails). fmi3DoStep's
+        out-arguments are checked every step: terminateSimulation is a failure, and so is an
+        early return the master did not allow."""
+        fmu = self._fmu
+        lib = ctypes.CDLL(fmu.dll._name, handle=fmu.dll._handle)
+        inst = ctypes.c_void_p(fmu.component)
+        set_real, set_int = lib.fmi3SetFloat64, lib.fmi3SetInt32
+        get_real, get_int = lib.fmi3GetFloat64, lib.fmi3GetInt32
+        do_step = lib.fmi3DoStep
+        p_bool, p_double = ctypes.POINTER(ctypes.c_bool), ctypes.POINTER(ctypes.c_double)
+        do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
+                            p_bool, p_bool, p_bool, p_double)  # fmt: skip
+        for fn in (set_real, set_int, get_real, get_int, do_step):
+            fn.restype = ctypes.c_int
+        size = ctypes.c_size_t
+        n_in_real, n_in_int = self._n_in_real, len(self._vr_in_int)
+        n_out_real, n_out_int = self._n_out_real, len(self._vr_out_int)
+        c_n_in_real, c_n_in_int = size(n_in_real), size(n_in_int)
+        c_n_out_real, c_n_out_int = size(n_out_real), size(n_out_int)
+        vr_in_real, vr_in_int = _pointer(self._vr_in_real), _pointer(self._vr_in_int)
+        vr_out_real, vr_out_int = _pointer(self._vr_out_real), _pointer(self._vr_out_int)
+        inputs, outputs = self.inputs, self._read
+        in_real = _pointer(inputs)  # the Real inputs lead the input buffer
+        int_inputs = inputs[n_in_real:]
+        in_int_buf = self._in_int
+        in_int = _pointer(in_int_buf)
+        out_real = _pointer(outputs)
+        out_int_buf = self._out_int
+        out_int = ctypes.cast(out_int_buf, ctypes.c_void_p)
+        positions = self._out_int_positions
+        put = outputs.put
+        values = outputs.tolist
+        isfinite = math.isfinite
+        event, terminate = ctypes.c_bool(), ctypes.c_bool()
+        early, last_time = ctypes.c_bool(), ctypes.c_double()
+        r_event, r_terminate = ctypes.byref(event), ctypes.byref(terminate)
+        r_early, r_last = ctypes.byref(early), ctypes.byref(last_time)
+        self._step_flags = (event, terminate, early, last_time)
+        hb, code0, t_slot = self._hb, self._code0, 1 + self._slot
+        c_set_real, c_set_int = code0 + _CALL["fmi3SetFloat64"], code0 + _CALL["fmi3SetInt32"]
+        c_do_step, c_get_real = code0 + _CALL["fmi3DoStep"], code0 + _CALL["fmi3GetFloat64"]
+        c_get_int = code0 + _CALL["fmi3GetInt32"]
+        dead, fail, name = self._dead, self._fail, self.name
+        allow_early = self.early_return
+        last_ints = [None]
+
+        def push_status() -> int:
+            """Set the inputs: 0 (or Warning) on success, else the failing status."""
+            if n_in_real:
+                hb[0] = c_set_real
+                status = set_real(inst, vr_in_real, c_n_in_real, in_real, c_n_in_real)
+                if status > 1:
+                    return status
+            if n_in_int:
+                key = int_inputs.tobytes()
+                if key != last_ints[0]:  # gears and requests rarely change: set on change
+                    in_int_buf[:] = int_inputs
+                    hb[0] = c_set_int
+                    status = set_int(inst, vr_in_int, c_n_in_int, in_int, c_n_in_int)
+                    last_ints[0] = key
+                    if status > 1:
+                        return status
+            return 0
+
+        def read_status() -> tuple[int, str]:
+            """Get the outputs into `outputs`: (0, "") or (failing status, call)."""
+            if n_out_real:
+                hb[0] = c_get_real
+                status = get_real(inst, vr_out_real, c_n_out_real, out_real, c_n_out_real)
+                if status > 1:
+                    return status, "getFloat64"
+            if n_out_int:
+                hb[0] = c_get_int
+                status = get_int(inst, vr_out_int, c_n_out_int, out_int, c_n_out_int)
+                if status > 1:
+                    return status, "getInt32"
+                put(positions, out_int_buf[:n_out_int])
+            return 0, ""
+
+        def push() -> None:
+            if dead[0]:
+                raise SlaveError(name, "setFloat64/setInt32", hb[t_slot], "refused",
+                                 "the instance returned Fatal")  # fmt: skip
+            status = push_status()
+            if status:  # at the last communication point (the heartbeat's time of this FMU)
+                fail("setFloat64/setInt32", hb[t_slot], _StatusError(status))
+
+        def raw_step(t: float, h: float) -> float:
+            """fmi3DoStep from t over h, then the outputs: the time reached (t + h, or the
+            lastSuccessfulTime of an early return)."""
+            if dead[0]:
+                raise SlaveError(name, "doStep", t, "refused", "the instance returned Fatal")
+            hb[0] = c_do_step
+            status = do_step(inst, t, h, True, r_event, r_terminate, r_early, r_last)
+            if status > 1:
+                fail("doStep", t, _StatusError(status))
+            if terminate.value:
+                raise SlaveError(name, "doStep", t, "terminateSimulation",
+                                 "the FMU asked to end the simulation", self.log)  # fmt: skip
+            reached = t + h
+            if early.value:
+                if not allow_early:
+                    what = (
+                        f"the FMU returned early at {last_time.value!r} s, which the "
+                        "master did not allow (earlyReturnAllowed = false)"
+                    )
+                    raise SlaveError(name, "doStep", t, "earlyReturn", what, self.log)
+                reached = last_time.value
+            status, call = read_status()
+            if status:
+                fail(call, t, _StatusError(status))
+            hb[t_slot] = reached
+            if not isfinite(sum(values())):  # one test per step; which port only if it fails
+                self._check_finite("fmi3DoStep", t)
+            return reached
+
+        def step_and_read(t: float, h: float) -> None:
+            raw_step(t, h)
+
+        def push_step_and_read(t: float, h: float) -> None:
+            if dead[0]:
+                raise SlaveError(name, "doStep", t, "refused", "the instance returned Fatal")
+            status = push_status()
+            if status:
+                fail("setFloat64/setInt32", hb[t_slot], _StatusError(status))
+            raw_step(t, h)
+
+        self._push_status, self._read_status = push_status, read_status
+        self._raw_step = raw_step
+        self.push, self.step, self.advance = push, step_and_read, push_step_and_read
+
+    def step_to_event(self, t: float, h: float) -> tuple[float, bool]:
+        """Push the inputs and step from t over at most h (FMI 3, ``early_return``): (the
+        time reached, whether the FMU returned early there, at an event it located). The
+        outputs are those at the time reached."""
+        if not self.early_return:
+            raise SlaveError(self.name, "doStep", t, "refused",
+                             "step_to_event needs a slave made with early_return=True")  # fmt: skip
+        self.push()
+        reached = self._raw_step(t, h)
+        if self._read is not self.outputs:
+            self.outputs.put(self._present, self._read)
+        return reached, bool(self._step_flags[2].value)
+
+    def event_iteration(self, t: float) -> None:
+        """At an event time t (after an early return): fmi3EnterEventMode, the inputs set,
+        fmi3UpdateDiscreteStates until the FMU needs no more, fmi3EnterStepMode, the
+        outputs read. The master calls it with the other slave's outputs at t in `inputs`."""
+        fmu = self._fmu
+        self._call("enterEventMode", t, fmu.enterEventMode, "fmi3EnterEventMode")
+        self.push()
+        for _ in range(100):
+            self._beat("fmi3UpdateDiscreteStates")
+            result = self._call("updateDiscreteStates", t, fmu.updateDiscreteStates)
+            discrete_needed, terminate = result[0], result[1]
+            if terminate:
+                raise SlaveError(self.name, "updateDiscreteStates", t, "terminateSimulation",
+                                 "the FMU asked to end the simulation", self.log)  # fmt: skip
+            if not discrete_needed:
+                break
+        else:
+            what = "still needs a new discrete state after 100 iterations"
+            raise SlaveError(self.name, "updateDiscreteStates", t, "no fixed point", what,
+                             self.log)  # fmt: skip
+        self._call("enterStepMode", t, fmu.enterStepMode, "fmi3EnterStepMode")
+        self._call("getOutputs", t, lambda: self._raise_status(self._read_status()[0]))
+        if self._read is not self.outputs:
+            self.outputs.put(self._present, self._read)
+
+    def _set_parameters_fmi3(self) -> None:
+        """The scenario's parameter values through the fmi3Set<Type> of each variable's type
+        (an FMI 3 Enumeration is set as Int64)."""
+        fmu = self._fmu
+        groups: dict[str, list] = {}
+        for key, value in self._parameters.items():
+            v = self._variables[key]
+            groups.setdefault(v.type, []).append((v.valueReference, value))
+        for type_, pairs in groups.items():
+            if type_ in ("Float64", "Float32"):
+                convert = float
+            elif type_ == "Boolean":
+                convert = bool
+            elif type_ == "Enumeration" or type_.startswith(("Int", "UInt")):
+                convert = int
+            else:
+                raise ValueError(f"a {type_} parameter cannot be set from a scenario")
+            setter = "Int64" if type_ == "Enumeration" else type_
+            call = f"fmi3Set{setter}"
+            if call in _CALL:
+                self._hb[0] = self._code0 + _CALL[call]
+            getattr(fmu, f"set{setter}")([r for r, _ in pairs], [convert(v) for _, v in pairs])
+
     def _bind_native_exchange(self, lib, comp) -> None:
         """The same per-step sequences as one foreign call each into the C helper
         (orchestration/native/fmu_exchange.c), if it is available: it makes the fmi2 calls
@@ -823,6 +1107,12 @@ class FmuSlave:
         self.push()
 
     def _beat(self, fmi_call: str) -> None:
+        """The call's code into the heartbeat; `fmi_call` is the FMI 2 name (or "dlopen"),
+        translated to the FMI 3 call that takes its place for an FMI 3 FMU."""
+        if self.fmi_version == 3:
+            fmi_call = FMI3_CALL.get(fmi_call, fmi_call)
+            if fmi_call is None:
+                return
         self._hb[0] = self._code0 + _CALL[fmi_call]
 
     def _call(self, call: str, t: float, fn, fmi_call: str | None = None):
@@ -842,7 +1132,8 @@ class FmuSlave:
         bad = [f"{self._out_names[k]} = {float(out[k])!r}" for k in self._out_real_positions
                if not math.isfinite(out[k])]  # fmt: skip
         if bad:  # else the sum overflowed: every value is finite
-            detail = f"{', '.join(bad)} (read by fmi2GetReal)"
+            getter = "fmi3GetFloat64" if self.fmi_version == 3 else "fmi2GetReal"
+            detail = f"{', '.join(bad)} (read by {getter})"
             raise SlaveError(self.name, call, t, "a non-finite output", detail, self.log)
 
     def _fail(self, call: str, t: float, exc: Exception):
@@ -857,6 +1148,9 @@ class FmuSlave:
         raise SlaveError(self.name, call, t, status, str(exc), self.log) from None
 
     def _set_parameters(self) -> None:
+        if self.fmi_version == 3:
+            self._set_parameters_fmi3()
+            return
         reals = [(self._variables[k].valueReference, float(v)) for k, v in self._parameters.items()
                  if self._variables[k].type == "Real"]  # fmt: skip
         ints = [(self._variables[k].valueReference, int(v)) for k, v in self._parameters.items()
@@ -881,16 +1175,23 @@ class FmuSlave:
     def initialize(self, start: float, stop: float, inputs: list | None) -> None:
         fmu = self._fmu
         self._hb[1 + self._slot] = start
-        self._call(
-            "setupExperiment",
-            start,
-            lambda: fmu.setupExperiment(startTime=start, stopTime=stop),
-            "fmi2SetupExperiment",
-        )
-        self._call(
-            "enterInitializationMode", start, fmu.enterInitializationMode,
-            "fmi2EnterInitializationMode",
-        )  # fmt: skip
+        if self.fmi_version == 3:  # the experiment's times come with the mode
+            self._call(
+                "enterInitializationMode", start,
+                lambda: fmu.enterInitializationMode(startTime=start, stopTime=stop),
+                "fmi2EnterInitializationMode",
+            )  # fmt: skip
+        else:
+            self._call(
+                "setupExperiment",
+                start,
+                lambda: fmu.setupExperiment(startTime=start, stopTime=stop),
+                "fmi2SetupExperiment",
+            )
+            self._call(
+                "enterInitializationMode", start, fmu.enterInitializationMode,
+                "fmi2EnterInitializationMode",
+            )  # fmt: skip
         self._call("setParameters", start, self._set_parameters)
         if inputs is not None:
             self.inputs[:] = np.asarray(inputs, dtype=np.float64)[self.input_order]

@@ -299,9 +299,10 @@ REGRESSIONS = {
     # an external entity (file:///etc/passwd): never resolved, refused
     "xxe": "external entity",
     # fmpy: AttributeError 'NoneType' object has no attribute 'startswith'
-    "no-version": "no fmiVersion: this master drives FMI 2.0",
-    # FMI 3.0: parsed by fmpy, then checked with FMI 2 rules
-    "fmi3": "FMI 3.0: this master drives FMI 2.0",
+    "no-version": "no fmiVersion: this master drives FMI 2.0 and 3.0",
+    # an FMI 2.0 description labelled 3.0: the FMI 3.0 schema refuses it (issue 17: the
+    # master drives FMI 3.0 too)
+    "fmi3": "does not validate against the FMI 3.0 schema",
     # two variables of one name: fmpy's validation refuses it (pinned: check_fmu relies on it)
     "duplicate-name": ('The variable name "motor_speed" (line ', ") is not unique"),
     # an output index beyond the variables: fmpy raised IndexError ("list index out of range")
