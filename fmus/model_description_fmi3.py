@@ -68,9 +68,15 @@ def initial_dependencies(component: native_codegen.Component, port) -> list[int]
     return sorted(known)
 
 
+#: the components whose glue fills model.h's do_step_to_event (plant_model.c): their FMI 3
+#: FMU may return early from fmi3DoStep at a located event and has an event mode
+RETURNS_EARLY = frozenset({"plant"})
+
+
 def model_description_xml(component: native_codegen.Component, guid: str, version: str) -> bytes:
     """modelDescription.xml (FMI 3.0 co-simulation) of the native FMU of `component`."""
     ports = component.ports
+    early = "true" if component.name in RETURNS_EARLY else "false"
     root = ET.Element(
         "fmiModelDescription",
         fmiVersion="3.0",
@@ -96,9 +102,9 @@ def model_description_xml(component: native_codegen.Component, guid: str, versio
         canHandleVariableCommunicationStepSize="true" if component.variable_step else "false",
         maxOutputDerivativeOrder="0",
         providesIntermediateUpdate="false",
-        mightReturnEarlyFromDoStep="false",
+        mightReturnEarlyFromDoStep=early,
         canReturnEarlyAfterIntermediateUpdate="false",
-        hasEventMode="false",
+        hasEventMode=early,
         providesEvaluateDiscreteStates="false",
     )
     units = ET.SubElement(root, "UnitDefinitions")

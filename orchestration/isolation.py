@@ -570,6 +570,7 @@ def _outcome(job, proc, heartbeat, w: _Watch, limits: Limits, shape, wall: float
         result = master.RunResult(
             trace, payload["steps_done"], payload["wall_s"], payload["time_in_slaves_s"], error,
             payload["plant_events"], payload["controller_events"],
+            event_rows=payload.get("event_rows"),  # events: align (issue 17)
         )  # fmt: skip
         return result, info
     # the child did not finish: killed by the watchdog, or died
@@ -773,6 +774,7 @@ def _run_job(job: Path, spec: dict) -> None:
         "error": _picklable(result.error),
         "plant_events": _picklable(result.plant_events),
         "controller_events": _picklable(result.controller_events),
+        "event_rows": result.event_rows,  # events: align: the rows at the plant's events
         "vm_peak_kb": _vm_peak_kb(os.getpid()),
     }
     tmp = job / "result.pkl.tmp"

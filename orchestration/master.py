@@ -23,6 +23,18 @@ Coupling schemes — when a controller output becomes visible to the plant:
 
 The monolithic backend runs this same loop on the in-process components, so that a
 difference between the two is an FMI packaging bug, not a different algorithm.
+
+Events (scenario `simulation.events`): with "grid" (the default) the communication points
+are the t_k. With "align" the plant is an FMI 3 FMU made with earlyReturnAllowed and
+eventModeUsed (slaves.FmuSlave, early_return): a plant step that locates an event inside
+[t_k, t_k+1] (a mesh, a lock, a flank impact: the core's events) ends just past it, at t_e,
+with the event's discrete change done. The master puts the plant in event mode there
+(fmi3EnterEventMode, the inputs set again, fmi3UpdateDiscreteStates until no more,
+fmi3EnterStepMode), records the point t_e (the plant's outputs at t_e, the controller's held
+command, the external inputs of the step) and continues the plant from t_e to t_k+1. The
+controller is a sampled controller (its loops are discretized at h, its FMU takes one h): it
+stays on the grid and reads the plant at its samples, as on an ECU; the points at the events
+are extra rows of `RunResult.event_rows`, not trace rows, so the trace keeps one row per t_k.
 """
 
 from __future__ import annotations
@@ -67,6 +79,9 @@ class RunResult:
     error: Exception | None = None
     plant_events: list | None = None
     controller_events: list | None = None
+    #: events: align — one row per early return of the plant (SIGNALS order, time first: the
+    #: event time t_e), in time order; None with events: grid
+    event_rows: np.ndarray | None = None
 
 
 #: where each signal lives in the master's signal vector (= a trace row, SIGNALS order)
@@ -146,7 +161,11 @@ def run(
     vector into the step's row.
     """
     if scenario.controller_every != 1:
+        if getattr(scenario, "events", "grid") == "align":
+            raise ValueError("events: align runs the single-rate loop (controller_every = 1)")
         return _run_multirate(scenario, plant, controller, progress, rows)
+    if getattr(scenario, "events", "grid") == "align":
+        return _run_aligned(scenario, plant, controller, progress, rows)
     h, n, t0 = scenario.step, scenario.n_steps, 0.0
     # every communication point is kept (metrics need the full rate); the trace file is
     # written at the scenario's record interval
@@ -433,6 +452,121 @@ def _run_multirate(scenario: Scenario, plant, controller, progress, rows) -> Run
         error=error,
         plant_events=list(getattr(plant_slave, "events", []) or []),
         controller_events=list(getattr(controller_slave, "events", []) or []),
+    )
+
+
+def _run_aligned(scenario: Scenario, plant, controller, progress, rows) -> RunResult:
+    """:func:`run` with `events: align` (see the module docstring): the same schemes step by
+    step, the external inputs evaluated as the general path of :func:`run` does (every
+    step), the plant advanced from t_k to t_k+1 through its early returns.
+
+    Per step, the plant's part (`advance_plant`): from τ = t_k, `plant.step_to_event(τ,
+    t_k+1 − τ)`; on an early return at t_e, `plant.event_iteration(t_e)` with the inputs it
+    holds (the controller's command does not change between samples), a row at t_e, τ = t_e,
+    again until t_k+1 is reached."""
+    if not hasattr(plant, "step_to_event"):
+        raise ValueError(
+            "events: align needs a plant slave that may return early (an FMI 3 plant FMU "
+            "driven with early_return=True, orchestration.slaves.FmuSlave)"
+        )
+    h, n, t0 = scenario.step, scenario.n_steps, 0.0
+    driver = Driver(scenario, PLANT_OUT)
+    width = len(SIGNALS)
+    if rows is None:
+        rows = np.full((n + 1, width), np.nan)
+    clock = time.perf_counter
+    wall0 = clock()
+    signals = np.zeros(width)
+    plant_slave, controller_slave = plant, controller
+    controller = _array_slave(controller, "controller")
+    events: list[np.ndarray] = []
+    error, k, n_rec = None, 0, 0
+    try:
+        plant.initialize(t0, scenario.stop_time, None)
+        plant.bind_outputs(signals[_PLANT_SLICE])
+        yp = plant.outputs
+        signals[_DEMAND] = driver.torque_demand(t0)
+        signals[_REQUEST] = driver.gear_request(t0, yp)
+        signals[_GRADE] = driver.grade(t0, yp)
+        first = signals[_CTL_SOURCES].tolist() if scenario.initialization == "exchange" else None
+        controller.initialize(t0, scenario.stop_time, first)
+        controller.bind_outputs(signals[_CTL_SLICE])
+        gather_p = _PLANT_SOURCES[plant.input_order]
+        gather_c = _CTL_SOURCES[controller.input_order]
+        p_in, c_in = plant.inputs, controller.inputs
+        take = signals.take
+        rows[0] = signals
+        rows[0, 0] = t0
+        n_rec = 1
+        jacobi = scenario.coupling == "jacobi"
+        plant_first = scenario.order[0] == "plant"
+
+        def advance_plant(t: float, t_end: float) -> None:
+            tau = t
+            while True:
+                reached, early = plant.step_to_event(tau, t_end - tau)
+                if not early:
+                    return
+                plant.event_iteration(reached)
+                row = signals.copy()
+                row[0] = reached
+                events.append(row)
+                tau = reached
+
+        for k in range(n):
+            t, t1 = t0 + k * h, t0 + (k + 1) * h
+            if jacobi:  # every output at t_k, every input set, both step from t_k
+                signals[_GRADE] = driver.grade(t, yp)
+                signals[_DEMAND] = driver.torque_demand(t)
+                signals[_REQUEST] = driver.gear_request(t, yp)
+                take(gather_p, None, p_in, "clip")
+                take(gather_c, None, c_in, "clip")
+                controller.push()
+                advance_plant(t, t1)
+                controller.step(t, h)
+            elif plant_first:  # the controller sees the plant at t_k+1
+                signals[_GRADE] = driver.grade(t, yp)
+                take(gather_p, None, p_in, "clip")
+                advance_plant(t, t1)
+                signals[_DEMAND] = driver.torque_demand(t1)
+                signals[_REQUEST] = driver.gear_request(t1, yp)
+                take(gather_c, None, c_in, "clip")
+                controller.advance(t, h)
+            else:  # the controller steps first, on the plant at t_k
+                signals[_DEMAND] = driver.torque_demand(t)
+                signals[_REQUEST] = driver.gear_request(t, yp)
+                take(gather_c, None, c_in, "clip")
+                controller.advance(t, h)
+                signals[_GRADE] = driver.grade(t, yp)
+                take(gather_p, None, p_in, "clip")
+                advance_plant(t, t1)
+            rows[k + 1] = signals
+            rows[k + 1, 0] = t1
+            n_rec = k + 2
+            if progress is not None and (k + 1) % 2000 == 0:
+                progress(k + 1, n)
+        k = n
+    except Exception as exc:  # a slave failure: keep what was computed
+        error = exc
+    finally:
+        for slave in (plant, controller):
+            try:
+                slave.terminate()
+            except Exception as exc:  # pragma: no cover - terminate must not hide the cause
+                print(
+                    f"warning: terminating {getattr(slave, 'name', slave)}: {exc}", file=sys.stderr
+                )
+    if progress is not None:
+        progress(k, n)
+    return RunResult(
+        trace=rows[:n_rec],
+        steps_done=k,
+        wall_s=clock() - wall0,
+        time_in_slaves_s=0.0,
+        error=error,
+        plant_events=list(getattr(plant_slave, "events", []) or []),
+        controller_events=list(getattr(controller_slave, "events", []) or []),
+        event_rows=np.array(events).reshape(-1, width),
     )
 
 

@@ -182,7 +182,8 @@ def make_slaves(scenario: Scenario, backend: str):
             scenario.controller.parameters
         )
     plant = FmuSlave(scenario.plant.fmu, "plant", plant_parameter_values(scenario),
-                     scenario.plant.port_map, "plant")  # fmt: skip
+                     scenario.plant.port_map, "plant",
+                     early_return=scenario.events == "align")  # fmt: skip
     try:
         controller = FmuSlave(scenario.controller.fmu, "controller",
                               scenario.controller.parameters, scenario.controller.port_map,
@@ -326,7 +327,13 @@ def write_outputs(
     from plant.ports import parameters_from_ports
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_trace(out_dir / "traces.csv", result.trace[:: scenario.record_every], scenario.signals)
+    recorded = result.trace[:: scenario.record_every]
+    if result.event_rows is not None and len(result.event_rows):
+        # events: align — the rows at the plant's events among the recorded ones, in time
+        # order (metrics and plots read the communication grid, result.trace)
+        recorded = np.concatenate([recorded, result.event_rows])
+        recorded = recorded[np.argsort(recorded[:, 0], kind="stable")]
+    write_trace(out_dir / "traces.csv", recorded, scenario.signals)
     columns = {n: result.trace[:, k] for k, n in enumerate(master.SIGNALS)}
     plant_params = parameters_from_ports(contract_plant_parameters(scenario))
     failed = result.error is not None
@@ -371,6 +378,9 @@ def write_outputs(
         "order": list(scenario.order),
         "steps_done": result.steps_done,
         "steps": scenario.n_steps,
+        "events": scenario.events,
+        # events: align — the plant's early returns: extra rows of traces.csv at those times
+        "event_points": None if result.event_rows is None else len(result.event_rows),
         "wall_s": result.wall_s,
         "us_per_step": 1e6 * result.wall_s / max(result.steps_done, 1),
         "error": None if result.error is None else str(result.error),

@@ -155,6 +155,10 @@ class Scenario:
     #: the convergence study holds the controller's sample period while h is refined); 1 = every
     #: step, the single-rate loop
     controller_every: int = 1
+    #: "grid": the communication points are t0 + k·h (the default); "align": the plant (an
+    #: FMI 3 FMU that may return early) ends a step at each event it locates inside it, and
+    #: the master adds that point (orchestration.master, docs/FMI3.md)
+    events: str = "grid"
 
 
 # ---------------------------------------------------------------------- YAML reading
@@ -690,6 +694,9 @@ def load(path: str | Path) -> Scenario:
         raise ScenarioError(
             sim.where("order"), "expected [plant, controller] or [controller, plant]"
         )
+    events = sim.string("events", "grid", EVENT_POLICIES)
+    if events == "align":
+        _check_early_return(sim.where("events"), plant)
     sim.finish()
 
     init = top.child("initial", {})
@@ -755,7 +762,34 @@ def load(path: str | Path) -> Scenario:
         record_every=every,
         signals=signals,
         expectations=expectations,
+        events=events,
     )
+
+
+#: simulation.events: fixed communication points, or points also at the plant's events
+EVENT_POLICIES = ("grid", "align")
+
+
+def _check_early_return(where: str, plant: Component) -> None:
+    """`events: align` needs a plant FMU that may return early from a step (FMI 3.0,
+    mightReturnEarlyFromDoStep): the project's FMI 3 plant, CamtPlant-fmi3.fmu."""
+    hint = "name one, e.g. plant: {fmu: fmus/build/CamtPlant-fmi3.fmu} (make fmus builds it)"
+    if plant.default_fmu:
+        raise ScenarioError(where, "align needs an FMI 3.0 plant FMU that may return early "
+                            f"from a step; the default plant is FMI 2.0: {hint}")  # fmt: skip
+    from fmpy import read_model_description
+
+    try:
+        md = read_model_description(str(plant.fmu))
+    except Exception as exc:  # an unreadable FMU is the plant key's error, reported later
+        raise ScenarioError(where, f"align: cannot read {plant.fmu.name}: {exc}") from None
+    cs = md.coSimulation
+    early = bool(cs is not None and getattr(cs, "mightReturnEarlyFromDoStep", False))
+    if not str(md.fmiVersion).startswith("3") or not early:
+        what = (f"FMI {md.fmiVersion}" if not str(md.fmiVersion).startswith("3")
+                else "mightReturnEarlyFromDoStep is false")  # fmt: skip
+        raise ScenarioError(where, f"align needs a plant FMU that may return early from a step; "
+                            f"{plant.fmu.name} cannot ({what}): {hint}")  # fmt: skip
 
 
 def _grade(road: _Node) -> float | Table:

@@ -975,6 +975,15 @@ class FmuSlave:
         fmu = self._fmu
         self._call("enterEventMode", t, fmu.enterEventMode, "fmi3EnterEventMode")
         self.push()
+        self._settle_event(t)
+        self._call("getOutputs", t, lambda: self._raise_status(self._read_status()[0]))
+        if self._read is not self.outputs:
+            self.outputs.put(self._present, self._read)
+
+    def _settle_event(self, t: float) -> None:
+        """In eventMode: fmi3UpdateDiscreteStates until the FMU needs no more (at most 100
+        times), then fmi3EnterStepMode."""
+        fmu = self._fmu
         for _ in range(100):
             self._beat("fmi3UpdateDiscreteStates")
             result = self._call("updateDiscreteStates", t, fmu.updateDiscreteStates)
@@ -989,9 +998,6 @@ class FmuSlave:
             raise SlaveError(self.name, "updateDiscreteStates", t, "no fixed point", what,
                              self.log)  # fmt: skip
         self._call("enterStepMode", t, fmu.enterStepMode, "fmi3EnterStepMode")
-        self._call("getOutputs", t, lambda: self._raise_status(self._read_status()[0]))
-        if self._read is not self.outputs:
-            self.outputs.put(self._present, self._read)
 
     def _set_parameters_fmi3(self) -> None:
         """The scenario's parameter values through the fmi3Set<Type> of each variable's type
@@ -1200,6 +1206,8 @@ class FmuSlave:
             "exitInitializationMode", start, fmu.exitInitializationMode,
             "fmi2ExitInitializationMode",
         )  # fmt: skip
+        if self.early_return:  # eventModeUsed: the start is an event (FMI 3 eventMode)
+            self._settle_event(start)
         self._call("getOutputs", start, lambda: self._raise_status(self._read_status()[0]))
         if self._read is not self.outputs:
             self.outputs.put(self._present, self._read)

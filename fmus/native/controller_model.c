@@ -101,4 +101,5 @@ const CamtModelClass camt_model_class = {
     save,
     restore,
     warning,
+    NULL, /* do_step_to_event: never returns early */
 };

@@ -122,4 +122,5 @@ const CamtModelClass camt_model_class = {
     save,
     restore,
     NULL,
+    NULL, /* do_step_to_event: never returns early */
 };

@@ -10,10 +10,21 @@
  *
  * State machine (FMI 3.0 "State Machine and Semantics", "State Machine for Co-Simulation"):
  * instantiated → initializationMode → stepMode → terminated, plus fatal (memory is gone:
- * every call but fmi3FreeInstance returns fmi3Fatal). hasEventMode,
- * providesIntermediateUpdate and mightReturnEarlyFromDoStep are false:
- * fmi3ExitInitializationMode goes straight to stepMode, fmi3DoStep never sets
- * eventHandlingNeeded or earlyReturn (earlyReturnAllowed is accepted and has no effect).
+ * every call but fmi3FreeInstance returns fmi3Fatal). providesIntermediateUpdate is false.
+ *
+ * Early return and event mode exist for a component whose class has do_step_to_event (the
+ * plant: mightReturnEarlyFromDoStep and hasEventMode true in its modelDescription):
+ *   - earlyReturnAllowed: fmi3DoStep ends at the first event the core locates inside the
+ *     step, just past it with its discrete change done (plant_to_event.h), earlyReturn =
+ *     true and lastSuccessfulTime = that time; the next step continues from there;
+ *   - eventModeUsed: fmi3ExitInitializationMode enters eventMode, and so may
+ *     fmi3EnterEventMode from stepMode (after an early return, eventHandlingNeeded is true);
+ *     in eventMode inputs and tunable parameters can be set and every variable read,
+ *     fmi3UpdateDiscreteStates reports no further update (the core resolves its discrete
+ *     state at every step start from its state and inputs, and the event's change was made
+ *     in the step), and fmi3EnterStepMode returns to stepMode.
+ * Without do_step_to_event (the controller), eventModeUsed is refused at instantiation and
+ * earlyReturnAllowed has no effect.
  *
  * Status rules (FMI 3.0 "Status Returned by Functions"):
  *   - an illegal call or argument (wrong state, unknown or wrong-type value reference, a set
@@ -46,9 +57,11 @@
 #define REPR_SIZE 64
 #define LOG_SIZE (2 * CAMT_MESSAGE_SIZE + 512)
 
-typedef enum { INSTANTIATED, INITIALIZATION_MODE, STEP_MODE, TERMINATED, FATAL } State;
+/* EVENT_MODE is last so that the codes of the other states in a saved FMU state are those
+ * of the first format */
+typedef enum { INSTANTIATED, INITIALIZATION_MODE, STEP_MODE, TERMINATED, FATAL, EVENT_MODE } State;
 static const char *const STATE_NAMES[] = {"instantiated", "initializationMode", "stepMode",
-                                          "terminated", "fatal"};
+                                          "terminated", "fatal", "eventMode"};
 /* The FMI 3 type of each CamtVarType, and the names of the types no variable has. */
 static const char *const TYPE_NAMES[] = {"a Float64", "an Int32", "a Boolean"};
 
@@ -72,6 +85,7 @@ typedef struct {
     fmi3LogMessageCallback log;
     char *name;
     int logging_on;
+    int event_mode_used, early_return_allowed; /* fmi3InstantiateCoSimulation's */
     unsigned categories; /* bit k: CATEGORIES[k] enabled */
     Books b;
     double *inputs;  /* n_inputs */
@@ -207,8 +221,8 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
     const CamtModelClass *cls = &camt_model_class;
     const char *call = "fmi3InstantiateCoSimulation";
-    /* never returns early, so whether it may does not matter; no intermediate update */
-    (void)resourcePath, (void)visible, (void)earlyReturnAllowed, (void)intermediateUpdate;
+    /* no intermediate update */
+    (void)resourcePath, (void)visible, (void)intermediateUpdate;
     (void)requiredIntermediateVariables;
     char text[512];
     const char *problem = NULL;
@@ -220,7 +234,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                  instantiationToken ? instantiationToken : "NULL", instantiationToken ? "'" : "",
                  cls->guid);
         problem = text;
-    } else if (eventModeUsed)
+    } else if (eventModeUsed && !cls->do_step_to_event)
         problem = "eventModeUsed must be false: " NO_EVENT_MODE;
     else if (nRequiredIntermediateVariables > 0)
         problem = "requiredIntermediateVariables must be empty: providesIntermediateUpdate is "
@@ -249,6 +263,8 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     inst->env = instanceEnvironment;
     inst->log = logMessage;
     inst->logging_on = loggingOn;
+    inst->event_mode_used = eventModeUsed && cls->do_step_to_event;
+    inst->early_return_allowed = earlyReturnAllowed && cls->do_step_to_event;
     inst->categories = ALL_CATEGORIES;
     start_values(inst);
     return inst;
@@ -365,23 +381,38 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     inst->b.outputs_dirty = 0;
     inst->b.time = inst->b.start_time;
     inst->b.has_h = 0;
-    inst->b.state = STEP_MODE; /* eventModeUsed is false: no event mode first */
+    /* with eventModeUsed the master first sees the start as an event */
+    inst->b.state = inst->event_mode_used ? EVENT_MODE : STEP_MODE;
     return fmi3OK;
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    NOT_PROVIDED("fmi3EnterEventMode", NO_EVENT_MODE " (eventModeUsed must be false)");
+    INSTANCE();
+    const char *call = "fmi3EnterEventMode";
+    if (!inst->cls->do_step_to_event)
+        return refuse(inst, call, "%s", NO_EVENT_MODE " (eventModeUsed must be false)");
+    if (!inst->event_mode_used)
+        return refuse(inst, call, "the instance was made with eventModeUsed = false");
+    if (inst->b.state != STEP_MODE) return refuse(inst, call, "allowed only in state stepMode");
+    inst->b.state = EVENT_MODE;
+    return fmi3OK;
 }
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
-    NOT_PROVIDED("fmi3EnterStepMode", NO_EVENT_MODE ", to leave with fmi3EnterStepMode: the "
-                 "instance is in stepMode after fmi3ExitInitializationMode");
+    INSTANCE();
+    const char *call = "fmi3EnterStepMode";
+    if (!inst->cls->do_step_to_event)
+        return refuse(inst, call, "%s", NO_EVENT_MODE ", to leave with fmi3EnterStepMode: the "
+                      "instance is in stepMode after fmi3ExitInitializationMode");
+    if (inst->b.state != EVENT_MODE) return refuse(inst, call, "allowed only in state eventMode");
+    inst->b.state = STEP_MODE;
+    return fmi3OK;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
     INSTANCE();
-    if (inst->b.state != STEP_MODE)
-        return refuse(inst, "fmi3Terminate", "allowed only in state stepMode");
+    if (inst->b.state != STEP_MODE && inst->b.state != EVENT_MODE)
+        return refuse(inst, "fmi3Terminate", "allowed only in state stepMode or eventMode");
     inst->b.state = TERMINATED;
     return fmi3OK;
 }
@@ -595,7 +626,7 @@ static void store(Instance *inst, const CamtVariable *v, double x) {
 #define SET_VALUES(TYPE, TYPE_NAME, CALL, CONVERT)                                            \
     INSTANCE();                                                                               \
     State s = (State)inst->b.state;                                                           \
-    if (s != INSTANTIATED && s != INITIALIZATION_MODE && s != STEP_MODE)                      \
+    if (s != INSTANTIATED && s != INITIALIZATION_MODE && s != STEP_MODE && s != EVENT_MODE)   \
         return refuse(inst, CALL, "no variable can be set in state %s", STATE_NAMES[s]);      \
     if (nValueReferences > 0 && (!valueReferences || !values))                                \
         return refuse(inst, CALL, "%s is NULL with nValueReferences = %zu",                   \
@@ -666,9 +697,9 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         return refuse(inst, call, "%s is NULL", !eventHandlingNeeded ? "eventHandlingNeeded"
                       : !terminateSimulation ? "terminateSimulation"
                       : !earlyReturn ? "earlyReturn" : "lastSuccessfulTime");
-    *eventHandlingNeeded = fmi3False; /* no event mode */
+    *eventHandlingNeeded = fmi3False; /* set below on an early return in event mode */
     *terminateSimulation = fmi3False; /* the FMU never asks to end the simulation */
-    *earlyReturn = fmi3False;         /* it never returns early */
+    *earlyReturn = fmi3False;         /* set below when the step ends at an event */
     *lastSuccessfulTime = inst->b.time;
     /* the arguments FMI 3 rules out are illegal (Error), t formatted only for a message */
     double last = inst->b.time;
@@ -695,14 +726,22 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       cls->model_identifier);
     }
     /* what the core cannot take is a rejected step: the state is as before (Discard) */
-    if (cls->do_step(inst->model, t, h, inst->inputs, inst->message) != CAMT_OK) {
+    double reached = t + h;
+    CamtStatus status = inst->early_return_allowed
+        ? cls->do_step_to_event(inst->model, t, h, inst->inputs, &reached, inst->message)
+        : cls->do_step(inst->model, t, h, inst->inputs, inst->message);
+    if (status != CAMT_OK) {
         repr(t, a);
         log_status(inst, fmi3Discard, "fmi3DoStep at t = %s s rejected: %s", a, inst->message);
         return fmi3Discard;
     }
     memcpy(inst->outputs, cls->outputs(inst->model), sizeof(double) * (size_t)cls->n_outputs);
-    inst->b.time = t + h;
+    inst->b.time = reached;
     *lastSuccessfulTime = inst->b.time;
+    if (reached < t + h) { /* ended at an event inside the step */
+        *earlyReturn = fmi3True;
+        *eventHandlingNeeded = inst->event_mode_used ? fmi3True : fmi3False;
+    }
     if (!inst->b.has_h) inst->b.h = h, inst->b.has_h = 1;
     const char *warning = cls->warning ? cls->warning(inst->model) : NULL;
     if (warning && warning[0]) {
@@ -847,10 +886,23 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-    (void)discreteStatesNeedUpdate, (void)terminateSimulation;
-    (void)nominalsOfContinuousStatesChanged, (void)valuesOfContinuousStatesChanged;
-    (void)nextEventTimeDefined, (void)nextEventTime;
-    NOT_PROVIDED("fmi3UpdateDiscreteStates", NO_EVENT_MODE);
+    INSTANCE();
+    const char *call = "fmi3UpdateDiscreteStates";
+    if (!inst->cls->do_step_to_event) return refuse(inst, call, "%s", NO_EVENT_MODE);
+    if (inst->b.state != EVENT_MODE) return refuse(inst, call, "allowed only in state eventMode");
+    if (!discreteStatesNeedUpdate || !terminateSimulation || !nominalsOfContinuousStatesChanged ||
+        !valuesOfContinuousStatesChanged || !nextEventTimeDefined || !nextEventTime)
+        return refuse(inst, call, "an output argument is NULL");
+    /* the event's discrete change was made in the step that ended at it, and the core
+     * resolves its discrete state from its state and inputs at every step start: nothing
+     * to iterate, no continuous state changed here, no time event scheduled */
+    *discreteStatesNeedUpdate = fmi3False;
+    *terminateSimulation = fmi3False;
+    *nominalsOfContinuousStatesChanged = fmi3False;
+    *valuesOfContinuousStatesChanged = fmi3False;
+    *nextEventTimeDefined = fmi3False;
+    *nextEventTime = 0.0;
+    return fmi3OK;
 }
 
 /* ------------------------------------------------------------------ model exchange (none) */
@@ -967,7 +1019,8 @@ static const char *state_problem(const CamtModelClass *cls, const char *blob, si
         return "the FMU state's layout differs from this FMU's";
     Books b;
     memcpy(&b, blob + sizeof got, sizeof b);
-    if (b.state < INSTANTIATED || b.state > TERMINATED || !memchr(b.failed, 0, sizeof b.failed))
+    if (b.state < INSTANTIATED || (b.state > TERMINATED && b.state != EVENT_MODE) ||
+        !memchr(b.failed, 0, sizeof b.failed))
         return "the FMU state is corrupt";
     return NULL;
 }

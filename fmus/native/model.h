@@ -60,6 +60,13 @@ typedef struct {
     /* A warning of the last call, or NULL (e.g. a sample period the loops do not like);
      * optional. */
     const char *(*warning)(void *model);
+    /* Optional (NULL: the component never returns early; FMI 3 only): do_step, ending at the
+     * first event the core locates inside the step, just past it (the event's discrete
+     * change done). *t_reached: the time the model is at after the call (t + h without an
+     * event inside). A component with it declares mightReturnEarlyFromDoStep and
+     * hasEventMode in its FMI 3 modelDescription. */
+    CamtStatus (*do_step_to_event)(void *model, double t, double h, const double *inputs,
+                                   double *t_reached, char *message);
 } CamtModelClass;
 
 extern const CamtModelClass camt_model_class;

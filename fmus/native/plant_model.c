@@ -8,6 +8,7 @@
 
 #include "camt_plant_fmu.h"
 #include "plant.h"
+#include "plant_to_event.h"
 
 static void default_params(void *params) {
     camt_plant_default_params(&((CamtPlantFmuParams *)params)->core);
@@ -34,6 +35,16 @@ static CamtStatus setup(void *model, const void *params, const double *inputs, d
 static CamtStatus do_step(void *model, double t, double h, const double *inputs, char *message) {
     CamtPlant *m = model;
     CamtStatus status = camt_plant_step(m, t, h, inputs);
+    if (status != CAMT_OK) memcpy(message, m->message, CAMT_MESSAGE_SIZE);
+    return status;
+}
+
+/* FMI 3 early return: the step ends just past the first event located inside it. */
+static CamtStatus do_step_to_event(void *model, double t, double h, const double *inputs,
+                                   double *t_reached, char *message) {
+    CamtPlant *m = model;
+    double event_time;
+    CamtStatus status = camt_plant_step_to_event(m, t, h, inputs, t_reached, &event_time);
     if (status != CAMT_OK) memcpy(message, m->message, CAMT_MESSAGE_SIZE);
     return status;
 }
@@ -67,4 +78,5 @@ const CamtModelClass camt_model_class = {
     save,
     restore,
     NULL,
+    do_step_to_event,
 };

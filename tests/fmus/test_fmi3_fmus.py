@@ -129,7 +129,9 @@ def test_model_description_has_the_fmi2_variables_as_fmi3_types(model, fmu_dir, 
     cs = root.find("CoSimulation")
     assert cs.get("modelIdentifier") == model and cs.get("needsExecutionTool") == "false"
     assert cs.get("canGetAndSetFMUState") == cs.get("canSerializeFMUState") == "true"
-    assert cs.get("hasEventMode") == "false"
+    # the plant may end a step at a located event and has an event mode (issue 17, item 3)
+    early = "true" if model == "CamtPlant" else "false"
+    assert cs.get("hasEventMode") == cs.get("mightReturnEarlyFromDoStep") == early
     variable = "false" if model == "ShiftController" else "true"
     assert cs.get("canHandleVariableCommunicationStepSize") == variable
     with zipfile.ZipFile(_fmu(fmu_dir, model, 2)) as z:
@@ -633,8 +635,8 @@ def test_illegal_calls_are_errors_naming_the_function_and_reset_recovers(fmi3_di
     # functions of interfaces the FMU does not have are refused by name too
     assert f["fmi3Reset"](c) == OK
     assert f["fmi3EnterEventMode"](c) == ERROR
-    assert log[-1][2].startswith("fmi3EnterEventMode refused in state instantiated: "
-                                 "hasEventMode is false")  # fmt: skip
+    assert log[-1][2] == ("fmi3EnterEventMode refused in state instantiated: the instance was "
+                          "made with eventModeUsed = false")  # fmt: skip
     # more illegal calls in stepMode, each refused with its reason (then reset)
     time_vr = len([v for v in md.modelVariables if v.name != "time"])
     assert vr["time"] == time_vr
@@ -671,8 +673,8 @@ def test_illegal_calls_are_errors_naming_the_function_and_reset_recovers(fmi3_di
     slave.freeInstance()
 
 
-def test_event_mode_cannot_be_requested(fmi3_dir, tmp_path):
-    _, slave = _raw_slave(_fmu(fmi3_dir, "CamtPlant", 3), tmp_path)
+def test_the_controller_has_no_event_mode(fmi3_dir, tmp_path):
+    _, slave = _raw_slave(_fmu(fmi3_dir, "ShiftController", 3), tmp_path)
     log = []
     with pytest.raises(Exception, match="Failed to instantiate"):
         slave.instantiate(eventModeUsed=True,
