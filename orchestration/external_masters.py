@@ -24,6 +24,10 @@ there on (tests/interop/test_other_masters.py runs whole shifts up and down).
 
 These masters are optional dev dependencies; each function raises ImportError when its
 package is missing.
+
+FMI 3.0 (issue 17): Ecos (ecospy 0.7.2) loads and runs the FMI 3 builds of both FMUs, mixed
+with FMI 2 ones too, with the traces of the FMI 2 pair (tests/interop/test_fmi3_other_masters.py).
+libcosim (libcosimpy 0.0.6) does not load FMI 3.0 FMUs: :func:`run_libcosim` refuses them.
 """
 
 from __future__ import annotations
@@ -65,9 +69,14 @@ def _start_values(scenario: Scenario) -> dict[str, dict]:
 
 
 def _types(path) -> dict[str, str]:
+    """Variable name → the contract's type name (an FMI 3 Float64 is a Real, Int32 an
+    Integer: orchestration.conformance.contract_type)."""
     from fmpy import read_model_description
 
-    return {v.name: v.type for v in read_model_description(str(path)).modelVariables}
+    from .conformance import contract_type
+
+    variables = read_model_description(str(path)).modelVariables
+    return {v.name: contract_type(v.type) for v in variables}
 
 
 def run_ecos(scenario: Scenario, record: bool = True) -> dict[str, np.ndarray]:
@@ -123,6 +132,7 @@ def run_libcosim(scenario: Scenario, record: bool = True) -> dict[str, np.ndarra
 
     quiet_libcosim()
     ensure_default_fmus(scenario, quiet=True)
+    refuse_fmi3_in_libcosim(scenario)
     step_ns = round(scenario.step * 1e9)
     execution = CosimExecution.from_step_size(step_size=step_ns)
     slaves, refs = {}, {}
@@ -188,6 +198,23 @@ def run_libcosim(scenario: Scenario, record: bool = True) -> dict[str, np.ndarra
                 raise RuntimeError(f"libcosim recorded {len(values)} of {n} steps of {name}")
             traces[name] = values
     return traces
+
+
+def refuse_fmi3_in_libcosim(scenario: Scenario) -> None:
+    """libcosim (libcosimpy 0.0.6) loads FMI 1.0 and 2.0 FMUs only: given an FMI 3.0 FMU its
+    FMI layer finds an "Unsupported FMI version", and libcosimpy's add_local_slave then
+    crashes the process (SIGSEGV, tried here) instead of raising. So an FMI 3 FMU is refused
+    first, with a ValueError naming it."""
+    from fmpy import read_model_description
+
+    for role, component in (("plant", scenario.plant), ("controller", scenario.controller)):
+        version = read_model_description(str(component.fmu)).fmiVersion
+        if str(version).startswith("3"):
+            raise ValueError(
+                f"libcosim: the {role} FMU {component.fmu.name} is FMI {version}; libcosim "
+                "(libcosimpy 0.0.6) loads FMI 1.0 and 2.0 FMUs only (given an FMI 3 FMU it "
+                "crashes): use the FMI 2.0 build, or Ecos, which runs FMI 3.0"
+            )
 
 
 def quiet_libcosim() -> None:
