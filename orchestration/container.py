@@ -32,6 +32,7 @@ import uuid
 from pathlib import Path
 
 from . import driver_fmu
+from .conformance import contract_type
 from .master import CTL_OUT, EXTERNAL, PLANT_OUT
 from .runner import ensure_default_fmus, plant_parameter_values
 from .scenario import Scenario, ScenarioError
@@ -59,18 +60,20 @@ def _parse_start(source):
     start = source.start
     if start is None:
         return None
-    if source.type == "Boolean":
+    kind = contract_type(source.type)
+    if kind == "Boolean":
         return start in ("true", "1", True)
-    return int(start) if source.type == "Integer" else float(start)
+    return int(start) if kind == "Integer" else float(start)
 
 
 def _variable(source, name: str, causality: str, start=None):
     """A container variable shaped after the component variable it maps to."""
     from fmpy.model_description import ModelVariable
 
+    kind = contract_type(source.type)  # an FMI 3 component's Float64 is the container's Real
     v = ModelVariable(
         name=name,
-        type=source.type,
+        type=kind,
         causality=causality,
         variability=source.variability if causality != "parameter" else "fixed",
         description=source.description,
@@ -81,7 +84,7 @@ def _variable(source, name: str, causality: str, start=None):
     if causality == "output":
         v.initial = "calculated" if source.initial == "calculated" else None
     if start is not None:
-        v.start = _start_literal(start, source.type)
+        v.start = _start_literal(start, kind)
     return v
 
 
@@ -145,7 +148,8 @@ def system_description(scenario: Scenario, driver: Path | None = None):
         "parallelDoStep": False,  # a Python-written FMU shares its host's interpreter: serial steps
         "components": [
             {
-                "fmiMajorVersion": "2",
+                # the container's binary loads FMI 2 and FMI 3 components
+                "fmiMajorVersion": str(mds[role].fmiVersion).split(".")[0],
                 "name": role,
                 "instantiationToken": mds[role].guid,
                 "modelIdentifier": mds[role].coSimulation.modelIdentifier,
@@ -162,7 +166,7 @@ def system_description(scenario: Scenario, driver: Path | None = None):
         container_var.valueReference = len(md.modelVariables) + 1
         md.modelVariables.append(container_var)
         entry = {
-            "variableType": _JSON_TYPES[source.type],
+            "variableType": _JSON_TYPES[contract_type(source.type)],
             "mappings": [[roles.index(role), source.valueReference]],
         }
         if container_var.start is not None:
@@ -217,7 +221,7 @@ def system_description(scenario: Scenario, driver: Path | None = None):
     for a, out, b, inp in connections:
         src, dst = component_variable(a, out), component_variable(b, inp)
         config["connections"].append({
-            "variableType": _JSON_TYPES[src.type],
+            "variableType": _JSON_TYPES[contract_type(src.type)],
             "srcComponent": roles.index(a),
             "dstComponent": roles.index(b),
             "srcValueReferences": [src.valueReference],

@@ -36,6 +36,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from . import driver_fmu
+from .conformance import contract_type
 from .runner import plant_parameter_values
 from .scenario import Scenario
 from .slaves import ROLES
@@ -182,7 +183,8 @@ def export(scenario: Scenario, out: Path) -> Path:
                 ("controller", scenario.controller, controller_values),
             ):
                 md = read_model_description(str(component.fmu))
-                types = {v.name: v.type for v in md.modelVariables}
+                # SSP 1.0 knows FMI 2's types: an FMI 3 Float64 is an ssv:Real, Int32 Integer
+                types = {v.name: contract_type(v.type) for v in md.modelVariables}
                 z.writestr(f"resources/{role}.ssv", parameter_set(PARAMETER_SET, values, types))
                 z.write(component.fmu, f"resources/{component.fmu.name}")
             z.write(driver, f"resources/{driver.name}")
