@@ -954,6 +954,8 @@ class FmuSlave:
         self._push_status, self._read_status = push_status, read_status
         self._raw_step = raw_step
         self.push, self.step, self.advance = push, step_and_read, push_step_and_read
+        if not allow_early:  # the C helper's doStep allows no early return
+            self._bind_native_exchange(lib, inst)
 
     def step_to_event(self, t: float, h: float) -> tuple[float, bool]:
         """Push the inputs and step from t over at most h (FMI 3, ``early_return``): (the
@@ -1036,18 +1038,22 @@ class FmuSlave:
         if ex is None:
             return
         address = lambda fn: ctypes.cast(fn, ctypes.c_void_p).value  # noqa: E731
+        fmi3 = self.fmi_version == 3
+        v = "fmi3" if fmi3 else "fmi2"
+        names = ("SetFloat64", "SetInt32", "DoStep", "GetFloat64", "GetInt32") if fmi3 else (
+            "SetReal", "SetInteger", "DoStep", "GetReal", "GetInteger")  # fmt: skip
+        fns = [getattr(lib, v + n) for n in names]
+        codes = [self._code0 + _CALL[v + n] for n in names]
         hb = (ctypes.c_double * len(self._hb)).from_buffer(self._hb)
         positions = np.ascontiguousarray(self._out_int_positions, dtype=np.int64)
         last_ints = np.zeros(len(self._vr_in_int))
-        code0, t_slot = self._code0, 1 + self._slot
+        t_slot = 1 + self._slot
         ctx = native.ExchangeContext(
-            comp=comp.value, set_real=address(lib.fmi2SetReal),
-            set_int=address(lib.fmi2SetInteger), do_step=address(lib.fmi2DoStep),
-            get_real=address(lib.fmi2GetReal), get_int=address(lib.fmi2GetInteger),
+            comp=comp.value, set_real=address(fns[0]), set_int=address(fns[1]),
+            do_step=address(fns[2]), get_real=address(fns[3]), get_int=address(fns[4]),
             hb=ctypes.addressof(hb), t_slot=t_slot,
-            c_set_real=code0 + _CALL["fmi2SetReal"], c_set_int=code0 + _CALL["fmi2SetInteger"],
-            c_do_step=code0 + _CALL["fmi2DoStep"], c_get_real=code0 + _CALL["fmi2GetReal"],
-            c_get_int=code0 + _CALL["fmi2GetInteger"],
+            c_set_real=codes[0], c_set_int=codes[1], c_do_step=codes[2], c_get_real=codes[3],
+            c_get_int=codes[4],
             n_in_real=self._n_in_real, n_in_int=len(self._vr_in_int),
             n_out_real=self._n_out_real, n_out_int=len(self._vr_out_int),
             n_out=len(self._read),
@@ -1056,7 +1062,8 @@ class FmuSlave:
             inputs=self.inputs.ctypes.data, in_int=self._in_int.ctypes.data,
             outputs=self._read.ctypes.data,
             out_int=ctypes.addressof(self._out_int), out_int_positions=positions.ctypes.data,
-            last_ints=last_ints.ctypes.data, have_last=0, status=0,
+            last_ints=last_ints.ctypes.data, have_last=0, status=0, fmi3=int(fmi3), flags=0,
+            last_time=0.0,
         )  # fmt: skip
         # what the context points to lives as long as the context does
         self._exchange = (ctx, hb, positions, last_ints, self.inputs, self._read)
@@ -1074,7 +1081,16 @@ class FmuSlave:
 
         def failed(code: int, t: float) -> None:
             if code == nonfinite:
-                self._check_finite("fmi2DoStep", t)
+                self._check_finite(f"{v}DoStep", t)
+            elif code == native.EX_FLAGS:  # FMI 3 only
+                if ctx.flags & 1:
+                    raise SlaveError(name, "doStep", t, "terminateSimulation",
+                                     "the FMU asked to end the simulation", self.log)  # fmt: skip
+                what = (
+                    f"the FMU returned early at {ctx.last_time!r} s, which the master did "
+                    "not allow (earlyReturnAllowed = false)"
+                )
+                raise SlaveError(name, "doStep", t, "earlyReturn", what, self.log)
             elif code in pushing:  # at the last communication point (this FMU's time)
                 fail("setReal/setInteger", hbv[t_slot], _StatusError(ctx.status))
             else:

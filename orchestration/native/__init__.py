@@ -14,7 +14,9 @@ import os
 from . import build_helper
 
 #: ExchangeContext.status holds the failing status; the functions return which call failed
-EX_OK, EX_SET_REAL, EX_SET_INT, EX_DO_STEP, EX_GET_REAL, EX_GET_INT, EX_NONFINITE = range(7)
+EX_OK, EX_SET_REAL, EX_SET_INT, EX_DO_STEP, EX_GET_REAL, EX_GET_INT, EX_NONFINITE, EX_FLAGS = range(
+    8
+)  # EX_FLAGS: an FMI 3 doStep that asked to terminate or returned early
 
 _c = ctypes.c_void_p
 _z = ctypes.c_size_t
@@ -35,6 +37,8 @@ class ExchangeContext(ctypes.Structure):
         ("inputs", _c), ("in_int", _c), ("outputs", _c), ("out_int", _c),
         ("out_int_positions", _c), ("last_ints", _c),
         ("have_last", ctypes.c_int), ("status", ctypes.c_int),
+        # FMI 3: the addresses are fmi3 functions; doStep's flags and lastSuccessfulTime
+        ("fmi3", ctypes.c_int), ("flags", ctypes.c_int), ("last_time", _d),
     ]  # fmt: skip
 
 

@@ -9,8 +9,16 @@
  * t + h; every output tested for finiteness. A status > 1 (worse than Warning) stops the
  * sequence: the function returns which call failed (EX_*) with the status in ctx->status,
  * and the Python side raises its usual error. No FMI headers: the types are declared here.
+ *
+ * FMI 3.0 (ctx->fmi3): the same sequence over fmi3SetFloat64 / fmi3SetInt32 / fmi3DoStep /
+ * fmi3GetFloat64 / fmi3GetInt32, whose addresses take the fmi2 ones' places in the context
+ * (the calls take nValues = nValueReferences: every port is a scalar). fmi3DoStep's flags
+ * are checked: terminateSimulation or an earlyReturn (the master drives these slaves with
+ * earlyReturnAllowed false) stops the sequence with EX_FLAGS, the flags in ctx->flags (bit 0
+ * terminateSimulation, bit 1 earlyReturn) and lastSuccessfulTime in ctx->last_time.
  */
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 #include <string.h>
 
@@ -19,6 +27,11 @@ typedef int (*set_int_fn)(void *, const unsigned *, size_t, const int *);
 typedef int (*do_step_fn)(void *, double, double, int);
 typedef int (*get_real_fn)(void *, const unsigned *, size_t, double *);
 typedef int (*get_int_fn)(void *, const unsigned *, size_t, int *);
+typedef int (*set_real3_fn)(void *, const unsigned *, size_t, const double *, size_t);
+typedef int (*set_int3_fn)(void *, const unsigned *, size_t, const int *, size_t);
+typedef int (*do_step3_fn)(void *, double, double, bool, bool *, bool *, bool *, double *);
+typedef int (*get_real3_fn)(void *, const unsigned *, size_t, double *, size_t);
+typedef int (*get_int3_fn)(void *, const unsigned *, size_t, int *, size_t);
 
 /* keep in step with orchestration.native.ExchangeContext */
 typedef struct {
@@ -41,17 +54,45 @@ typedef struct {
     double *last_ints;          /* n_in_int: the Integer inputs last set */
     int have_last;
     int status;                 /* the failing status */
+    int fmi3;                   /* 1: the addresses are the FMI 3 functions */
+    int flags;                  /* FMI 3, EX_FLAGS: bit 0 terminateSimulation, bit 1 earlyReturn */
+    double last_time;           /* FMI 3: lastSuccessfulTime of the last doStep */
 } camt_exchange_ctx;
 
 enum { EX_OK = 0, EX_SET_REAL = 1, EX_SET_INT = 2, EX_DO_STEP = 3, EX_GET_REAL = 4,
-       EX_GET_INT = 5, EX_NONFINITE = 6 };
+       EX_GET_INT = 5, EX_NONFINITE = 6, EX_FLAGS = 7 };
+
+/* The calls of either version (the FMI 3 ones with nValues = nValueReferences). */
+static int set_real(camt_exchange_ctx *c, const unsigned *vr, size_t n, const double *v)
+{
+    return c->fmi3 ? ((set_real3_fn)(void (*)(void))c->set_real)(c->comp, vr, n, v, n)
+                   : c->set_real(c->comp, vr, n, v);
+}
+
+static int set_int(camt_exchange_ctx *c, const unsigned *vr, size_t n, const int *v)
+{
+    return c->fmi3 ? ((set_int3_fn)(void (*)(void))c->set_int)(c->comp, vr, n, v, n)
+                   : c->set_int(c->comp, vr, n, v);
+}
+
+static int get_real(camt_exchange_ctx *c, const unsigned *vr, size_t n, double *v)
+{
+    return c->fmi3 ? ((get_real3_fn)(void (*)(void))c->get_real)(c->comp, vr, n, v, n)
+                   : c->get_real(c->comp, vr, n, v);
+}
+
+static int get_int(camt_exchange_ctx *c, const unsigned *vr, size_t n, int *v)
+{
+    return c->fmi3 ? ((get_int3_fn)(void (*)(void))c->get_int)(c->comp, vr, n, v, n)
+                   : c->get_int(c->comp, vr, n, v);
+}
 
 int camt_exchange_push(camt_exchange_ctx *c)
 {
     int status;
     if (c->n_in_real) {
         c->hb[0] = c->c_set_real;
-        status = c->set_real(c->comp, c->vr_in_real, c->n_in_real, c->inputs);
+        status = set_real(c, c->vr_in_real, c->n_in_real, c->inputs);
         if (status > 1) {
             c->status = status;
             return EX_SET_REAL;
@@ -65,7 +106,7 @@ int camt_exchange_push(camt_exchange_ctx *c)
             for (k = 0; k < c->n_in_int; k++)
                 c->in_int[k] = (int)ints[k];
             c->hb[0] = c->c_set_int;
-            status = c->set_int(c->comp, c->vr_in_int, c->n_in_int, c->in_int);
+            status = set_int(c, c->vr_in_int, c->n_in_int, c->in_int);
             memcpy(c->last_ints, ints, bytes);
             c->have_last = 1;
             if (status > 1) {
@@ -82,14 +123,25 @@ int camt_exchange_step_read(camt_exchange_ctx *c, double t, double h)
     int status;
     size_t k;
     c->hb[0] = c->c_do_step;
-    status = c->do_step(c->comp, t, h, 1);
+    if (c->fmi3) {
+        bool event = false, terminate = false, early = false;
+        status = ((do_step3_fn)(void (*)(void))c->do_step)(c->comp, t, h, true, &event,
+                                                            &terminate, &early, &c->last_time);
+        if (status <= 1 && (terminate || early)) {
+            c->flags = (terminate ? 1 : 0) | (early ? 2 : 0);
+            c->status = status;
+            return EX_FLAGS;
+        }
+    } else {
+        status = c->do_step(c->comp, t, h, 1);
+    }
     if (status > 1) {
         c->status = status;
         return EX_DO_STEP;
     }
     if (c->n_out_real) {
         c->hb[0] = c->c_get_real;
-        status = c->get_real(c->comp, c->vr_out_real, c->n_out_real, c->outputs);
+        status = get_real(c, c->vr_out_real, c->n_out_real, c->outputs);
         if (status > 1) {
             c->status = status;
             return EX_GET_REAL;
@@ -97,7 +149,7 @@ int camt_exchange_step_read(camt_exchange_ctx *c, double t, double h)
     }
     if (c->n_out_int) {
         c->hb[0] = c->c_get_int;
-        status = c->get_int(c->comp, c->vr_out_int, c->n_out_int, c->out_int);
+        status = get_int(c, c->vr_out_int, c->n_out_int, c->out_int);
         if (status > 1) {
             c->status = status;
             return EX_GET_INT;

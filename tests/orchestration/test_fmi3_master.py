@@ -241,3 +241,25 @@ def test_the_third_party_fmi3_controller_shifts_the_plant(plant_version, third_p
     assert [(s["from_gear"], s["to_gear"]) for s in metrics["shifts"]] == [(1, 2)]
     _assert_same_traces(trace, runs[2][0])
     assert metrics["shifts"] == runs[2][1]["shifts"]
+
+
+def test_an_fmi3_slave_steps_in_the_c_exchange_and_segment_loop(fmus):
+    """The FMI 3 FMUs take the FMI 2 ones' fast path (fmu_exchange.c with the fmi3 calls,
+    the master's C segment loop); with early return they keep the Python calls (the
+    aligned loop steps them one early return at a time)."""
+    from orchestration import native
+    from orchestration.native import segment_loop
+
+    lib = segment_loop.library()
+    if native.library() is None or lib is None:
+        pytest.skip("no C compiler: the helpers are not built")
+    fast = FmuSlave(fmus["CamtPlant", 3], "plant", {}, {}, "plant")
+    early = FmuSlave(fmus["CamtPlant", 3], "plant", {}, {}, "plant", early_return=True)
+    try:
+        assert fast._exchange is not None and fast._exchange[0].fmi3 == 1
+        assert segment_loop._side(fast, lib) is not None
+        assert getattr(early, "_exchange", None) is None
+        assert segment_loop._side(early, lib) is None
+    finally:
+        fast.terminate()
+        early.terminate()
