@@ -50,49 +50,48 @@ _METRIC_KEYS_SKIPPED = ("from_gear", "to_gear", "flags", "reason", "status")
 
 
 def _timed_run(scenario: Scenario, backend: str, repeat: int) -> tuple[master.RunResult, float]:
-    """The run, and the minimum wall time of `repeat` runs (fresh slaves each);
-    `_timed_run.plant_s`: the minimum over the runs of the time spent in the plant's calls
-    (advance with events: grid; step_to_event and event_iteration with events: align)."""
-    best, result, plant_best = math.inf, None, math.inf
+    """The run, and the minimum wall time of `repeat` runs (fresh slaves each). With events:
+    align, `_timed_run.event_s` is the minimum over the runs of the time spent at the events:
+    the plant steps that returned early, their event iterations and the steps that finished
+    those communication steps (see :func:`_time_events`)."""
+    best, result, event_best = math.inf, None, math.inf
     for _ in range(repeat):
         plant, controller = make_slaves(scenario, backend)
         spent = [0.0]
-        _time_plant(plant, spent, scenario.events == "align")
+        if scenario.events == "align":
+            _time_events(plant, spent)
         t = time.perf_counter()
         result = master.run(scenario, plant, controller)
         best = min(best, time.perf_counter() - t)
-        plant_best = min(plant_best, spent[0])
+        event_best = min(event_best, spent[0])
         if result.error is not None:
             raise RuntimeError(f"{backend} run ({scenario.events}) failed: {result.error}")
-    _timed_run.plant_s = plant_best
+    _timed_run.event_s = event_best
     return result, best
 
 
-def _time_plant(plant, spent: list[float], align: bool) -> None:
-    """Wrap the plant slave's stepping calls: their time into spent[0] (two clock reads per
-    call, ~0.1 µs, in both runs alike)."""
-    clock = time.perf_counter
-    names = ("step_to_event", "event_iteration") if align else ("advance",)
+def _time_events(plant, spent: list[float]) -> None:
+    """Wrap the aligned plant slave's step_to_event and event_iteration: into spent[0] the
+    time of each step that returned early, of each event iteration and of the step after
+    each (the rest of the communication step: a new step size, so new step matrices). Two
+    clock reads per call (~0.1 µs)."""
+    step, iterate, clock = plant.step_to_event, plant.event_iteration, time.perf_counter
+    after_event = [False]
 
-    def wrap() -> None:
-        for name in names:
-            inner = getattr(plant, name)
+    def step_to_event(t, h):
+        a = clock()
+        reached, early = step(t, h)
+        if early or after_event[0]:
+            spent[0] += clock() - a
+        after_event[0] = early
+        return reached, early
 
-            def timed(*args, _inner=inner):
-                a = clock()
-                out = _inner(*args)
-                spent[0] += clock() - a
-                return out
+    def event_iteration(t):
+        a = clock()
+        iterate(t)
+        spent[0] += clock() - a
 
-            setattr(plant, name, timed)
-
-    bind = plant.bind_outputs
-
-    def bind_outputs(buffer) -> None:  # FmuSlave binds its hot path (advance) anew there
-        bind(buffer)
-        wrap()
-
-    plant.bind_outputs = bind_outputs
+    plant.step_to_event, plant.event_iteration = step_to_event, event_iteration
 
 
 def _reference(scenario: Scenario, fine: int) -> master.RunResult:
@@ -144,9 +143,8 @@ def study(scenario: Scenario, repeat: int = 3, fine: int = 16) -> dict:
     grid_s = dataclasses.replace(scenario, events="grid", record_every=1)
     align_s = dataclasses.replace(scenario, events="align", record_every=1)
     grid, grid_wall = _timed_run(grid_s, "fmu", repeat)
-    grid_plant = _timed_run.plant_s
     align, align_wall = _timed_run(align_s, "fmu", repeat)
-    align_plant = _timed_run.plant_s
+    event_s = _timed_run.event_s
     ref = _reference(scenario, fine)
     h, t0 = scenario.step, 0.0
     early = align.event_rows[:, 0] if align.event_rows is not None else np.empty(0)
@@ -184,8 +182,7 @@ def study(scenario: Scenario, repeat: int = 3, fine: int = 16) -> dict:
         "wall_s": {
             "grid": grid_wall,
             "align": align_wall,
-            "grid_plant": grid_plant,
-            "align_plant": align_plant,
+            "events": event_s,
             "repeat": repeat,
         },
         "metrics": _metric_table(metrics_grid, metrics_align, metrics_ref),
@@ -223,16 +220,18 @@ def report(r: dict) -> str:
         lines.append(f"  {name:>22}: grid {d['grid']:.6e}, align {d['align']:.6e} "
                      f"(scale {d['scale']:.4g})")  # fmt: skip
     w = r["wall_s"]
-    lines += ["", f"plant steps: grid {r['steps']['grid']}, align {r['steps']['align']} "
-              f"(+{r['early_returns']}; each early return also re-steps its step once inside "
-              "the FMU)",
-              f"wall time (min of {w['repeat']}): grid {w['grid']:.3f} s, align "
-              f"{w['align']:.3f} s, ratio {w['align'] / w['grid']:.3f}",
-              f"  in the plant's calls: grid {w['grid_plant']:.3f} s, align "
-              f"{w['align_plant']:.3f} s: {w['align_plant'] - w['grid_plant']:+.3f} s, "
-              f"{(w['align_plant'] - w['grid_plant']) / max(r['early_returns'], 1) * 1e3:+.2f}"
-              " ms per early return (the rest of the difference is the align loop's own "
-              "per-step work: the driver evaluated at every step, no segments)"]  # fmt: skip
+    lines += [
+        "",
+        f"plant steps: grid {r['steps']['grid']}, align {r['steps']['align']} "
+        f"(+{r['early_returns']}; each early return also re-steps its step once inside "
+        "the FMU)",
+        f"wall time (min of {w['repeat']}): grid {w['grid']:.3f} s (the master's C "
+        f"segment loop), align {w['align']:.3f} s (its Python loop, step by step), "
+        f"ratio {w['align'] / w['grid']:.1f}",
+        f"  at the events (the early steps, event mode, the rest of their steps): "
+        f"{w['events'] * 1e3:.1f} ms, "
+        f"{w['events'] / max(r['early_returns'], 1) * 1e3:.2f} ms per early return",
+    ]
     return "\n".join(lines)
 
 

@@ -221,3 +221,20 @@ def test_the_fmu_declares_what_it_does(fmi3):
         cs = ET.fromstring(z.read("modelDescription.xml")).find("CoSimulation")
     assert cs.get("mightReturnEarlyFromDoStep") == cs.get("hasEventMode") == "true"
     assert cs.get("canHandleVariableCommunicationStepSize") == "true"  # the shortened steps
+
+
+def test_the_measurement_reports_what_the_readme_says(fmi3, tmp_path):
+    """orchestration.event_alignment (the README's command) on the 1→2 upshift: every event
+    inside a step is found on the grid no closer than the next communication point allows
+    (an error up to h) and by align within 2e-12 s of the fine reference."""
+    from orchestration.event_alignment import report, study
+
+    r = study(load(_scenario(tmp_path, fmi3, events="grid")), repeat=1, fine=4)
+    inside = [e for e in r["events"] if not e["on_grid"]]
+    assert len(inside) == r["early_returns"] == 7
+    for e in inside:
+        assert 0.0 < e["grid"] - e["reference"] <= H
+        assert abs(e["align"] - e["reference"]) < 2e-12
+    moved, _ = r["metrics"][1]
+    assert moved < 1e-9  # the per-shift metrics barely move
+    assert "early returns of the align run: 7" in report(r)
