@@ -777,16 +777,22 @@ def _check_early_return(where: str, plant: Component) -> None:
     if plant.default_fmu:
         raise ScenarioError(where, "align needs an FMI 3.0 plant FMU that may return early "
                             f"from a step; the default plant is FMI 2.0: {hint}")  # fmt: skip
-    from fmpy import read_model_description
+    from lxml import etree
 
-    try:
-        md = read_model_description(str(plant.fmu))
-    except Exception as exc:  # an unreadable FMU is the plant key's error, reported later
+    from .fmu_archive import FmuArchiveError
+    from .fmu_archive import read_model_description as read_archive
+
+    try:  # the archive inspected first, the XML parsed without entities or DTD
+        _, xml = read_archive(plant.fmu)
+        parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
+        root = etree.fromstring(xml, parser)
+    except (FmuArchiveError, etree.XMLSyntaxError, ValueError) as exc:
         raise ScenarioError(where, f"align: cannot read {plant.fmu.name}: {exc}") from None
-    cs = md.coSimulation
-    early = bool(cs is not None and getattr(cs, "mightReturnEarlyFromDoStep", False))
-    if not str(md.fmiVersion).startswith("3") or not early:
-        what = (f"FMI {md.fmiVersion}" if not str(md.fmiVersion).startswith("3")
+    version = root.get("fmiVersion") or "?"
+    cs = root.find("CoSimulation")
+    early = cs is not None and cs.get("mightReturnEarlyFromDoStep") == "true"
+    if not version.startswith("3") or not early:
+        what = (f"FMI {version}" if not version.startswith("3")
                 else "mightReturnEarlyFromDoStep is false")  # fmt: skip
         raise ScenarioError(where, f"align needs a plant FMU that may return early from a step; "
                             f"{plant.fmu.name} cannot ({what}): {hint}")  # fmt: skip
