@@ -37,6 +37,7 @@ from xml.etree import ElementTree as ET
 
 from camt.orchestration.cosim.slaves import ROLES
 from camt.orchestration.interop import driver_fmu
+from camt.orchestration.interop.conformance import contract_type
 from camt.orchestration.running.runner import plant_parameter_values
 from camt.orchestration.scenario.language import Scenario
 
@@ -182,7 +183,8 @@ def export(scenario: Scenario, out: Path) -> Path:
                 ("controller", scenario.controller, controller_values),
             ):
                 md = read_model_description(str(component.fmu))
-                types = {v.name: v.type for v in md.modelVariables}
+                # SSP 1.0 knows FMI 2's types: an FMI 3 Float64 is an ssv:Real, Int32 Integer
+                types = {v.name: contract_type(v.type) for v in md.modelVariables}
                 z.writestr(f"resources/{role}.ssv", parameter_set(PARAMETER_SET, values, types))
                 z.write(component.fmu, f"resources/{component.fmu.name}")
             z.write(driver, f"resources/{driver.name}")

@@ -632,6 +632,7 @@ def _outcome(job, proc, heartbeat, w: _Watch, limits: Limits, shape, wall: float
         result = master.RunResult(
             trace, payload["steps_done"], payload["wall_s"], payload["time_in_slaves_s"], error,
             payload["plant_events"], payload["controller_events"],
+            event_rows=payload.get("event_rows"),  # events: align (issue 17)
         )  # fmt: skip
         info["trace_reset"] = payload.get("trace_reset", False)
         return result, info, payload.get("summary") if summarized else None
@@ -846,6 +847,7 @@ def _run_job(job: Path, spec: dict) -> np.memmap | None:
         "error": _picklable(result.error),
         "plant_events": _picklable(result.plant_events),
         "controller_events": _picklable(result.controller_events),
+        "event_rows": result.event_rows,  # events: align: the rows at the plant's events
         "vm_peak_kb": _vm_peak_kb(os.getpid()),
     }
     summary = spec.get("summary")

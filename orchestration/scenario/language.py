@@ -159,6 +159,10 @@ class Scenario:
     #: the convergence study holds the controller's sample period while h is refined); 1 = every
     #: step, the single-rate loop
     controller_every: int = 1
+    #: "grid": the communication points are t0 + k·h (the default); "align": the plant (an
+    #: FMI 3 FMU that may return early) ends a step at each event it locates inside it, and
+    #: the master adds that point (camt.orchestration.cosim.master, docs/FMI3.md)
+    events: str = "grid"
 
 
 # ---------------------------------------------------------------------- YAML reading
@@ -694,6 +698,9 @@ def load(path: str | Path) -> Scenario:
         raise ScenarioError(
             sim.where("order"), "expected [plant, controller] or [controller, plant]"
         )
+    events = sim.string("events", "grid", EVENT_POLICIES)
+    if events == "align":
+        _check_early_return(sim.where("events"), plant)
     sim.finish()
 
     init = top.child("initial", {})
@@ -759,7 +766,40 @@ def load(path: str | Path) -> Scenario:
         record_every=every,
         signals=signals,
         expectations=expectations,
+        events=events,
     )
+
+
+#: simulation.events: fixed communication points, or points also at the plant's events
+EVENT_POLICIES = ("grid", "align")
+
+
+def _check_early_return(where: str, plant: Component) -> None:
+    """`events: align` needs a plant FMU that may return early from a step (FMI 3.0,
+    mightReturnEarlyFromDoStep): the project's FMI 3 plant, CamtPlant-fmi3.fmu."""
+    hint = "name one, e.g. plant: {fmu: fmus/build/CamtPlant-fmi3.fmu} (make fmus builds it)"
+    if plant.default_fmu:
+        raise ScenarioError(where, "align needs an FMI 3.0 plant FMU that may return early "
+                            f"from a step; the default plant is FMI 2.0: {hint}")  # fmt: skip
+    from lxml import etree
+
+    from camt.orchestration.safety.fmu_archive import FmuArchiveError
+    from camt.orchestration.safety.fmu_archive import read_model_description as read_archive
+
+    try:  # the archive inspected first, the XML parsed without entities or DTD
+        _, xml = read_archive(plant.fmu)
+        parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
+        root = etree.fromstring(xml, parser)
+    except (FmuArchiveError, etree.XMLSyntaxError, ValueError) as exc:
+        raise ScenarioError(where, f"align: cannot read {plant.fmu.name}: {exc}") from None
+    version = root.get("fmiVersion") or "?"
+    cs = root.find("CoSimulation")
+    early = cs is not None and cs.get("mightReturnEarlyFromDoStep") == "true"
+    if not version.startswith("3") or not early:
+        what = (f"FMI {version}" if not version.startswith("3")
+                else "mightReturnEarlyFromDoStep is false")  # fmt: skip
+        raise ScenarioError(where, f"align needs a plant FMU that may return early from a step; "
+                            f"{plant.fmu.name} cannot ({what}): {hint}")  # fmt: skip
 
 
 def _grade(road: _Node) -> float | Table:
