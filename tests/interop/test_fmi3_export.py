@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -37,12 +35,9 @@ INTEGERS = {"engaged_gear", "shift_stage"}
 
 
 @pytest.fixture(scope="module")
-def scenarios(project_fmu_dir, tmp_path_factory) -> dict[int, object]:
+def scenarios(project_fmu_dir, project_fmi3_fmu_dir) -> dict[int, object]:
     """The 1→2 upshift, Jacobi with the initialization exchange, per FMI version of both."""
-    out = tmp_path_factory.mktemp("fmi3_export")
-    build = [sys.executable, "-m", "camt.fmus.build_fmi3", "--out", str(out)]
-    proc = subprocess.run(build, cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    out = project_fmi3_fmu_dir  # built once per session (conftest.py)
     base = dataclasses.replace(load(ROOT / "scenarios" / "upshift_1_2.yaml"), coupling="jacobi",
                                initialization="exchange")  # fmt: skip
     found = {}

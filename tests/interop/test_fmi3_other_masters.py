@@ -9,8 +9,6 @@ external_masters.run_libcosim refuses an FMI 3 FMU by name before libcosim sees 
 from __future__ import annotations
 
 import dataclasses
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -28,11 +26,8 @@ TOLERANCE = 1e-9  # as tests/interop/test_other_masters.py (relative to the sign
 
 
 @pytest.fixture(scope="module")
-def fmus(project_fmu_dir, tmp_path_factory) -> dict:
-    out = tmp_path_factory.mktemp("fmi3_masters")
-    build = [sys.executable, "-m", "camt.fmus.build_fmi3", "--out", str(out)]
-    proc = subprocess.run(build, cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+def fmus(project_fmu_dir, project_fmi3_fmu_dir) -> dict:
+    out = project_fmi3_fmu_dir  # built once per session (conftest.py)
     return {("plant", 2): project_fmu_dir / "CamtPlant.fmu",
             ("controller", 2): project_fmu_dir / "ShiftController.fmu",
             ("plant", 3): out / "CamtPlant-fmi3.fmu",

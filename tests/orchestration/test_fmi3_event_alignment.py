@@ -12,8 +12,6 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import json
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -34,11 +32,8 @@ OVERSHOOT = 1e-9 * H + 64 * np.spacing(2.0)
 
 
 @pytest.fixture(scope="module")
-def fmi3(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("fmi3_align")
-    build = [sys.executable, "-m", "camt.fmus.build_fmi3", "--out", str(out)]
-    proc = subprocess.run(build, cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+def fmi3(project_fmi3_fmu_dir) -> Path:
+    out = project_fmi3_fmu_dir  # built once per session (conftest.py)
     return out
 
 

@@ -42,12 +42,9 @@ CONTROLLER_MAP = {
 
 
 @pytest.fixture(scope="module")
-def fmus(project_fmu_dir, tmp_path_factory) -> dict[tuple[str, int], Path]:
+def fmus(project_fmu_dir, project_fmi3_fmu_dir) -> dict[tuple[str, int], Path]:
     """(model, FMI version) -> the FMU: the FMI 3 builds made here in a child process."""
-    out = tmp_path_factory.mktemp("fmi3_master")
-    build = [sys.executable, "-m", "camt.fmus.build_fmi3", "--out", str(out)]
-    proc = subprocess.run(build, cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    out = project_fmi3_fmu_dir  # built once per session (conftest.py)
     found = {}
     for model in MODELS:
         found[model, 2] = project_fmu_dir / f"{model}.fmu"
