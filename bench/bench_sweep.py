@@ -16,12 +16,14 @@ throughput with 1 and 2 Dask workers, FMUs in-process vs isolated.
    1 and 2 workers × isolation "none" and "warm", SWEEP_REPEATS interleaved rounds (the
    order reversed every other round). Per run: points per minute after the start-up (from
    the cluster up and the FMUs delivered to the last row) and including it; the CPU time
-   per point of the parent (the client and, in a LocalCluster, the scheduler) and of the
-   workers with their children; and how many cores other work on the machine took meanwhile
-   (/proc/stat's busy time minus this run's own). Goals: 2 workers ≥ 1.8× 1 worker,
-   isolated ≥ 0.9× in-process (from the per-configuration medians).
+   per point of the parent (the client and, in a LocalCluster, the scheduler and the
+   nannies: while the points ran, and over the whole run with its imports and the report)
+   and of the workers with their children (whole run); and how many cores other work on
+   the machine took meanwhile (/proc/stat's busy time minus this run's own). Goals:
+   2 workers ≥ 1.8× 1 worker, isolated ≥ 0.9× in-process (from the per-configuration
+   medians).
 
-The figures land in bench/sweep_results.json. About 4-6 minutes; kept out of `make bench`.
+The figures land in bench/sweep_results.json. About 5-8 minutes; kept out of `make bench`.
 """
 
 from __future__ import annotations
@@ -67,7 +69,7 @@ b1, t1 = busy(), time.monotonic()
 own = cpu(resource.RUSAGE_SELF) + cpu(resource.RUSAGE_CHILDREN)
 other = (b1 - b0) / os.sysconf("SC_CLK_TCK") - own
 print(json.dumps({"ran": o.ran, "failed": o.failed, "wall_s": o.wall_s, "workers": o.workers,
-                  "startup_s": o.startup_s, "last_s": o.last_s,
+                  "startup_s": o.startup_s, "last_s": o.last_s, "points_cpu_s": o.points_cpu_s,
                   "parent_cpu_s": cpu(resource.RUSAGE_SELF),
                   "workers_cpu_s": cpu(resource.RUSAGE_CHILDREN),
                   "other_cores": max(other, 0.0) / (t1 - t0)}))
@@ -198,6 +200,7 @@ def whole_sweep(path: Path, workers: int, isolation: str, out: Path) -> dict:
     good = r["ran"] - r["failed"]
     r["per_minute_steady"] = 60.0 * good / (r["last_s"] - r["startup_s"])
     r["per_minute_total"] = 60.0 * good / r["wall_s"]
+    r["parent_points_cpu_ms_per_point"] = 1e3 * r["points_cpu_s"] / r["ran"]
     r["parent_cpu_ms_per_point"] = 1e3 * r["parent_cpu_s"] / r["ran"]
     r["workers_cpu_ms_per_point"] = 1e3 * r["workers_cpu_s"] / r["ran"]
     return r
@@ -238,8 +241,10 @@ def main() -> None:
                       f"{r['per_minute_steady']:.0f} points/min after start-up "
                       f"({r['per_minute_total']:.0f} with its {r['startup_s']:.1f} s), "
                       f"{r['ran']} points, {r['failed']} failed; CPU per point: parent "
-                      f"{r['parent_cpu_ms_per_point']:.0f} ms, workers and children "
-                      f"{r['workers_cpu_ms_per_point']:.0f} ms; other work meanwhile "
+                      f"{r['parent_points_cpu_ms_per_point']:.0f} ms while the points ran "
+                      f"({r['parent_cpu_ms_per_point']:.0f} over the whole run), workers and "
+                      f"children {r['workers_cpu_ms_per_point']:.0f} ms (whole run, their "
+                      f"start included); other work meanwhile "
                       f"{r['other_cores']:.2f} cores", flush=True)  # fmt: skip
     figures["sweeps"] = runs
     med = {k: statistics.median(r["per_minute_steady"] for r in v) for k, v in runs.items()}

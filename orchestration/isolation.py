@@ -31,15 +31,20 @@ min(64 MB, half the room that was left) — a normal run grows by ~30 MB —, is
 
 Cost: a fresh child (`run_isolated`, `camt run --isolate`) costs ~0.6–1 s per run (its
 interpreter start and imports, ~80 %, then loading the FMUs); per step ~0.3 µs for the
-heartbeat. A sweep point runs in a warm child instead (:func:`simulate_isolated`,
-:class:`WarmChild`): a child started once per worker thread, with everything imported, that
-runs points one after another — each in its own job folder, with the parent's environment
-and working directory of that moment, watched the same way — and keeps its FMU extractions
-(one per FMU file, orchestration.slaves). It is replaced after any point that failed (a
-crash, a hang, a memory blow-up, or any error the child survived), after a point with a
-Python-written FMU (which runs inside the child's interpreter and may leave state behind),
-when its resident memory passes half its limit, and after WARM_MAX_POINTS points. What
-isolation then costs a point is writing and reading its job folder (~ms).
+heartbeat. A sweep point runs in a warm child instead (:func:`summarize_isolated`,
+:class:`WarmChild`): a child started once per worker thread (or ahead of time,
+:func:`prestart_warm_child`), with everything imported, that runs points one after another —
+each in its own job folder, with the parent's environment and working directory of that
+moment, watched the same way — and keeps its FMU extractions and loaded FMU libraries (one
+per FMU file, a fresh instance per point: orchestration.slaves, KEEP_LOADED). It computes
+the point's metrics itself, so that only the row crosses back, and resets its rows' time
+column after reporting the point done, while the parent takes the row. It is replaced
+after any point that failed (a crash, a hang, a memory blow-up, or any error the child
+survived), after a point with a Python-written FMU (which runs inside the child's
+interpreter and may leave state behind), when its resident memory passes half its limit,
+and after WARM_MAX_POINTS points. What
+isolation then costs the parent is ~1.3 ms a point (its job files, the result); the
+hand-over and the child's recording into the file-mapped rows come on top (make bench-sweep).
 
 A parent that is itself SIGKILLed leaves its job folder (camt-isolated-*) and its warm
 child's folder (camt-warm-*) in the temporary folder; its children are killed regardless.

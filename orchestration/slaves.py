@@ -453,11 +453,14 @@ def _library(md, unzipdir: str, name: str):
     KEEP_LOADED, else newly loaded."""
     from fmpy.fmi2 import FMU2Slave
 
-    idle = _IDLE.get((unzipdir, md.guid))
-    if KEEP_LOADED and idle:
-        fmu = idle.pop()
-        fmu.instanceName = name  # what fmpy passes to fmi2Instantiate
-        return fmu
+    if KEEP_LOADED:
+        try:  # pop, not test-then-pop: a Dask worker's threads may race for it
+            fmu = _IDLE.get((unzipdir, md.guid), []).pop()
+        except IndexError:
+            pass
+        else:
+            fmu.instanceName = name  # what fmpy passes to fmi2Instantiate
+            return fmu
     identifier = md.coSimulation.modelIdentifier
     return FMU2Slave(
         guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=identifier, instanceName=name
