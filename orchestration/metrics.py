@@ -32,9 +32,13 @@ window:
   for bit against its recorded outputs); a plant without them and without the outputs gets
   both sampled from |cone_torque·sync_slip_speed| at the trace's rate, said so under
   ``approximate`` (a cone event shorter than a step is missed), and no ``lock_energy``;
-* ``impact_energy`` [J] (Δ`energy_impact`, dog-flank impacts) and ``blocked_time`` [s] (time
-  with `engagement_state` = 1, tooth-on-tooth): from the plant's force engagement model
-  (PHYSICS.md §7), unavailable without those optional outputs;
+* ``impact_energy`` [J] (Δ`energy_impact`, dog-flank impacts), ``blocked_time`` [s] (time
+  with `engagement_state` = 1, tooth-on-tooth), ``second_bump_time`` [s] (time with
+  `engagement_state` = 2: the chamfers indexing the gear into the entry window, the "second
+  bump") and ``dog_contact_slip`` [rad/s] (|sync slip| at the last sample before the first
+  flank impact of the window, i.e. before Δ`energy_impact` > 0: the closing speed the flanks
+  meet with, motor side): from the plant's force engagement model (PHYSICS.md §7),
+  unavailable without those optional outputs (and dog_contact_slip without an impact);
 * ``engagement_slip`` [rad/s]: |sync slip| at the last point before the sleeve reaches the
   cone (free_fly_gap on its way from neutral): what the cone must remove; ``t_cone_contact``;
 * ``voltage_limit_hit``, ``current_limit_hit``: the controller's own saturation: its voltage
@@ -76,6 +80,8 @@ JERK_BAR = 10.0
 HOLE_FRACTION = 0.9
 #: the plant's `engagement_state` while the sleeve is blocked tooth-on-tooth (PHYSICS.md §7)
 BLOCKED = 1
+#: ... and while the chamfers index the gear into the entry window (the second bump)
+INDEXING = 2
 #: the causal 10 Hz Butterworth's group delay at low frequency, √2/(2π f_c) [s]
 LOWPASS_LAG = math.sqrt(2.0) / (2 * math.pi * 10.0)
 
@@ -85,7 +91,8 @@ UNITS = {
     "min_acceleration": "m/s2", "max_acceleration": "m/s2", "a_w_rms": "m/s2",
     "vdv": "m/s1.75", "mtvv": "m/s2", "torque_hole_impulse": "N.s",
     "torque_hole_duration": "s", "sync_friction_energy": "J", "peak_slip_power": "W",
-    "lock_energy": "J", "impact_energy": "J", "blocked_time": "s",
+    "lock_energy": "J", "impact_energy": "J", "blocked_time": "s", "second_bump_time": "s",
+    "dog_contact_slip": "rad/s",
     "engagement_slip": "rad/s", "t_cone_contact": "s",
     "jerk_bar": "m/s3",
 }  # fmt: skip
@@ -94,7 +101,8 @@ FIGURES = (
     "duration", "settling_time", "peak_jerk", "t_peak_jerk", "peak_jerk_lp10",
     "min_acceleration", "max_acceleration", "a_w_rms", "vdv", "mtvv", "torque_hole_impulse",
     "torque_hole_duration", "sync_friction_energy", "peak_slip_power", "lock_energy",
-    "impact_energy", "blocked_time", "engagement_slip", "t_cone_contact",
+    "impact_energy", "blocked_time", "second_bump_time", "dog_contact_slip", "engagement_slip",
+    "t_cone_contact",
 )  # fmt: skip
 
 
@@ -407,10 +415,20 @@ def _energies(tr: _Trace, row: dict, i0: int, i1: int) -> None:
         row["impact_energy"] = float(c["energy_impact"][i1] - c["energy_impact"][i0])
     why = tr.missing("engagement_state")
     if why:
-        un["blocked_time"] = why
+        un["blocked_time"] = un["second_bump_time"] = why
     else:
-        blocked = c["engagement_state"][i0 : i1 + 1] == BLOCKED
-        row["blocked_time"] = float(np.count_nonzero(blocked) * tr.dt)
+        state = c["engagement_state"][i0 : i1 + 1]
+        row["blocked_time"] = float(np.count_nonzero(state == BLOCKED) * tr.dt)
+        row["second_bump_time"] = float(np.count_nonzero(state == INDEXING) * tr.dt)
+    why = tr.missing("energy_impact", "sync_slip_speed")
+    if why:
+        un["dog_contact_slip"] = why
+    else:
+        hits = np.flatnonzero(np.diff(c["energy_impact"][i0 : i1 + 1]) > 0.0)
+        if hits.size == 0:
+            un["dog_contact_slip"] = "no flank impact in the window"
+        else:
+            row["dog_contact_slip"] = float(abs(c["sync_slip_speed"][i0 + int(hits[0])]))
 
 
 def _engagement(tr: _Trace, row: dict, i0: int, i1: int) -> None:

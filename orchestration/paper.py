@@ -261,7 +261,7 @@ def checks(runs: list[StudyRun]) -> list[Check]:
         bound = sync_energy_bound(p)
         worst_unsync = max(unsynchronized_energy(p, s2) for _, s2 in allshifts)
         out.append(Check(
-            "synchronizer friction energy ≤ ½(J1+J2)·tol² (speed-synchronized engagement)",
+            "synchronizer friction energy ≤ ½(J1+J2)·(|s*| + w)² (speed-synchronized engagement)",
             s["sync_friction_energy"] <= bound,
             f"largest {s['sync_friction_energy']:.4f} J ({r.name}, {s['from_gear']}→"
             f"{s['to_gear']}); bound {bound:.3f} J; an engagement without speed control would "
@@ -271,12 +271,16 @@ def checks(runs: list[StudyRun]) -> list[Check]:
 
 
 def sync_energy_bound(plant_params) -> float:
-    """Friction work of the cone when it removes a motor-side slip of at most the controller's
-    stage-3 exit tolerance (vehicle side ≈ infinitely stiff and heavy): ½ (J1+J2) tol²."""
+    """Friction work of the cone when it removes a motor-side slip of at most the edge of the
+    controller's stage-3 exit window, |s*| + its half width (the engagement slip s* and
+    min(tolerance, s*); s* = 0: the tolerance) (vehicle side ≈ infinitely stiff and heavy):
+    ½ (J1+J2) (|s*| + w)²."""
     from controller.parameters import ControllerParameters
 
-    tol = ControllerParameters().sync_slip_tolerance
-    return 0.5 * (plant_params.J1 + plant_params.J2) * tol**2
+    q = ControllerParameters()
+    s = q.engage_slip
+    w = min(q.sync_slip_tolerance, s) if s > 0 else q.sync_slip_tolerance
+    return 0.5 * (plant_params.J1 + plant_params.J2) * (s + w) ** 2
 
 
 def unsynchronized_energy(plant_params, shift: dict) -> float:
@@ -417,7 +421,8 @@ def metrics_table(run: StudyRun) -> list[str]:
     head = ["shift", "start [s]", "duration [s]", *(f"{n} [ms]" for n in stages),
             "settling [s]", "peak jerk [m/s³]", "peak in", "jerk 10 Hz [m/s³]", "a min [m/s²]",
             "a max [m/s²]", "a_w rms [m/s²]", "VDV [m/s^1.75]", "torque hole [N·s]",
-            "sync energy [J]", "limits"]  # fmt: skip
+            "sync energy [J]", "second bump [ms]", "blocked [ms]", "impact energy [J]",
+            "dog slip at contact [rad/s]", "limits"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s in run.shifts:
         limits = ", ".join(
@@ -438,6 +443,12 @@ def metrics_table(run: StudyRun) -> list[str]:
             _cell(s.get("vdv"), ".3f"),
             _cell(s["torque_hole_impulse"], ".0f"),
             _cell(s["sync_friction_energy"], ".2e"),
+            _cell(
+                None if s.get("second_bump_time") is None else 1e3 * s["second_bump_time"], ".1f"
+            ),
+            _cell(None if s.get("blocked_time") is None else 1e3 * s["blocked_time"], ".1f"),
+            _cell(s.get("impact_energy"), ".2e"),
+            _cell(s.get("dog_contact_slip"), ".3f"),
             limits or "–",
         ]
         lines.append("| " + " | ".join(row) + " |")

@@ -249,14 +249,15 @@ class ControllerParameters:
 
     # --- in-gear policies (issue 15; PHYSICS.md §7–8) ---
     anti_jerk_gain: float = _param(
-        0.0, "N.m.s/rad",
+        5.0, "N.m.s/rad",
         "anti-jerk active damping in gear: the torque reference gets −K·(ω1 − i_g·ω_wheel) "
-        "(driving, reinstatement, and disengage while the gear is still engaged); 0 = off",
+        "(driving, torque release, disengage while the gear is still engaged, "
+        "reinstatement); 0 = off",
         "a damper across the shuffle mode (motor vs. wheel speed through the ratio): no effect "
-        "in steady state; off by default because the kinematic engagement model is the "
-        "default (it changes the golden traces); about 10 N·m·s/rad damps the 5.8 Hz mode of "
-        "gear 1 (PHYSICS.md §8)",
-        "[E] issue 15", min_inclusive=True,
+        "in steady state; 5 N·m·s/rad is about critical damping of gear 1's mode (motor side "
+        "i²J_m + Jeq ≈ 9.7 kg·m² on the half-shafts' 2e4 N·m/rad: 2√(KJ)/i² ≈ 5.5); more "
+        "overdamps it (the shafts then creep out of their twist and stage 2 waits longer)",
+        "[E] issue 15; PHYSICS.md §8", min_inclusive=True,
     )  # fmt: skip
     disengage_hold_time: float = _param(
         0.0, "s",
@@ -277,20 +278,23 @@ class ControllerParameters:
         "[E] issue 15", min_inclusive=True,
     )  # fmt: skip
     disengage_torque: float = _param(
-        0.0, "N.m",
+        10.0, "N.m",
         "stage 2 holds the gear while the estimated dog torque |KT·I − c_m ω1 − J_m ω1'| is "
         "not below this (then pulls; disengage_timeout still applies); 0 = pull at once",
         "the force engagement model lets the sleeve out below F r/(μ_dog + tan β) ≈ 148 N·m "
-        "at 500 N; opening at a large λ is a jerk spike, so when to open is the "
-        "controller's choice (issue 15: below 50 N·m the shift still takes ~0.17 s)",
+        "at 500 N; opening at a large λ is a jerk spike (1→2 at t_D = 20 ms: 611 m/s³ "
+        "pulling at once); at t_D = 0.2 s the release leaves λ ringing at ±45 N·m, and "
+        "opening at 20 N·m gives 94 m/s³ against the release's own 56 m/s³ (PHYSICS.md §6 "
+        "invariant 10), at 10 N·m 67 m/s³ — so when to open is the controller's choice",
         "[E] issue 15", min_inclusive=True,
     )  # fmt: skip
     block_detect_time: float = _param(
-        0.0, "s",
+        0.010, "s",
         "stage 4: synchronized but the sleeve not advancing for this long is a blocked "
         "engagement (tooth-on-tooth); 0 = no detection",
-        "the force engagement model blocks on the flat tips (PHYSICS.md §7); off by default "
-        "while the kinematic model, which never blocks, is the default", "[E] issue 15",
+        "the force engagement model blocks on the flat tips (PHYSICS.md §7); the sleeve "
+        "otherwise never stands still 10 ms in stage 4 (cone slip < 1 ms, chamfer indexing "
+        "a few ms)", "[E] issue 15",
         min_inclusive=True,
     )  # fmt: skip
     block_free_torque: float = _param(
@@ -309,6 +313,33 @@ class ControllerParameters:
     overspeed_margin: float = _param(
         5.0, "rad/s", "the overspeed limit acts up to max_motor_speed minus this",
         "the shuffle swing after the limit's torque cut", "[E] issue 15", min_inclusive=True,
+    )  # fmt: skip
+    engage_slip: float = _param(
+        2.0, "rad/s",
+        "the engagement slip s* = ±engage_slip (signed as the torque demand): stage 3's speed "
+        "reference ends at i_T·ω_f + s* and stage 3 ends when |ω1 − i_T·ω_f − s*| < "
+        "min(sync_slip_tolerance, engage_slip), i.e. in the window (0, 2 s*); in stage 4, "
+        "once the sleeve is in the teeth gap (sleeve_position >= engage_slip_position) and no "
+        "gear is engaged yet, a proportional speed loop (gain 2ζω_s·J_m) holds s* again; "
+        "0 = synchronize to zero slip (window ±sync_slip_tolerance, no torque in stage 4)",
+        "the sign decides on which flank the engaged backlash closes: signed as the torque "
+        "to be reinstated, the teeth meet on the flank that then carries it (this plant keeps "
+        "the flanks in contact once met, so here it sets the impact's direction only); the "
+        "stage-4 hold measures the slip across the dog from output_speed, not from the "
+        "filtered wheel speed, whose half-shaft ringing in neutral is several rad/s after a "
+        "fast release. 2 rad/s: the flanks of a 1→2 at t_D = 0.2 s then meet with the "
+        "demand's sign (1 rad/s does not: the shafts' residual ringing of ±3 rad/s wins); "
+        "the window (0, 4) rad/s bounds the cone's work by ½·(J1+J2)·4² = 0.48 J",
+        "[E] issue 15; PHYSICS.md §7", min_inclusive=True,
+    )  # fmt: skip
+    engage_slip_position: float = _param(
+        5.5e-3, "m",
+        "the sleeve position from which stage 4 holds engage_slip",
+        "0.5 mm past the plant's engagement-teeth tips x_t = 5 mm (PHYSICS.md §7): in the "
+        "gap, where no chamfer acts. At the tips the motor gives no torque, so the chamfer "
+        "indexes freely (a slip held there would fight the chamfer on one side of the "
+        "window) and a flat-tip block is left to block_detect_time's pulses",
+        "[E] issue 15",
     )  # fmt: skip
 
     def __post_init__(self) -> None:

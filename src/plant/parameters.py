@@ -142,7 +142,7 @@ class PlantParameters:
 
     # --- force engagement model (PHYSICS.md §7; used when engagement_model = 1) ---
     engagement_model: float = _param(
-        0.0,
+        1.0,
         "1",
         "sleeve and dog engagement: 0 = kinematic (timed servos, PHYSICS.md §3), "
         "1 = force (actuator, sleeve mass, teeth angles, PHYSICS.md §7)",

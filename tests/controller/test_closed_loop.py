@@ -68,7 +68,8 @@ def nominal() -> Result:
 
 def test_upshift_completes_in_under_one_second(nominal):
     ctl = nominal.ctl
-    assert [(e.from_stage, e.to_stage) for e in ctl.events] == [
+    # the stage changes (a blocked-engagement pulse is logged within stage 4)
+    assert [(e.from_stage, e.to_stage) for e in ctl.events if e.from_stage != e.to_stage] == [
         (0, 1), (1, 2), (2, 3), (3, 4), (4, 5), (5, 0)
     ]  # fmt: skip
     assert ctl.last_shift_duration < 1.0

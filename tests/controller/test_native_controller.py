@@ -77,16 +77,22 @@ def _bits(values) -> tuple:
     return tuple(float(v).hex() for v in values)
 
 
+#: issue 15's policies switched to what the oracle does (they are on by default since the
+#: force engagement model is: PHYSICS.md §7-8)
+ORACLE_POLICIES = {"anti_jerk_gain": 0.0, "disengage_torque": 0.0, "block_detect_time": 0.0,
+                   "engage_slip": 0.0}  # fmt: skip
+
+
 class Twin:
     """Steps the core and the oracle with the same arguments; every output must be equal
     bit for bit (and of the same Python type), every error the same text."""
 
     def __init__(self, reference, params: ControllerParameters | None = None) -> None:
-        params = params or ControllerParameters()
+        params = (params or ControllerParameters()).replace(**ORACLE_POLICIES)
         # the policies added since the oracle's commit (issue 15: anti-jerk, the stage-2 hold,
-        # overspeed protection) are not the oracle's: it gets the parameters it has, and the
-        # runs compared here stay where the new ones act as the oracle (anti-jerk and hold
-        # off by default; the motor far below max_motor_speed)
+        # overspeed protection, blocked-engagement pulses, the engagement slip) are not the
+        # oracle's: it gets the parameters it has, and the runs compared here stay where the
+        # new ones act as the oracle (ORACLE_POLICIES; the motor far below max_motor_speed)
         known = {f.name for f in dataclasses.fields(reference.ControllerParameters)}
         self.ref = reference.ShiftController(
             reference.ControllerParameters(
@@ -302,7 +308,7 @@ def test_replay_of_reference_runs_is_bit_for_bit(scenario, tmp_path):
     meta = json.loads((tmp_path / f"{scenario}.json").read_text())
     assert meta["module"].startswith(str(REF_PYTHON))
     params = {k: tuple(v) if isinstance(v, list) else v for k, v in meta["params"].items()}
-    ctl = ShiftController(ControllerParameters(**params))
+    ctl = ShiftController(ControllerParameters(**{**ORACLE_POLICIES, **params}))
     n_in = len(INPUT_PORTS)
     inputs = calls[:, 2 : 2 + n_in]
     expected = calls[:, 2 + n_in :]

@@ -8,7 +8,12 @@ from _controller_plants import RATIOS, MiniDriveline, run
 from controller import ControllerParameters, ShiftController, Stage
 
 H = 1e-4
-P = ControllerParameters()
+#: The stage machine of PHYSICS.md §3 on the mini driveline, which has no engagement teeth:
+#: issue 15's engagement slip and blocked-engagement pulses off (no torque in stage 4, the
+#: speed reference ends at the synchronous speed), and the anti-jerk and the stage-2 hold on
+#: the dog torque estimate off; those policies are tested in test_policies.py with the plant.
+P = ControllerParameters(engage_slip=0.0, block_detect_time=0.0, anti_jerk_gain=0.0,
+                         disengage_torque=0.0)  # fmt: skip
 
 
 def upshift(t):

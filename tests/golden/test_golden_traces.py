@@ -14,10 +14,16 @@ paper_fig7_td400). The closed speed loop of stage 3 and the analytic jerk amplif
 of the state; a port cannot be asked to agree with the reference better than the reference
 agrees with itself. A port of the physics or the controller that changes a trace by more
 fails, and names the signal, the time and both values.
+
+The reference had only the kinematic engagement model (PHYSICS.md §3) and none of issue 15's
+controller policies. Since the force model (§7) and the policies are the defaults, each
+scenario is rerun here with the reference's choices set explicitly (``KINEMATIC_PLANT``,
+``REFERENCE_CONTROLLER``): the traces stay what they are, a porting oracle of that model.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import warnings
 from pathlib import Path
@@ -38,6 +44,25 @@ GOLDEN = sorted((HERE / "data").glob("*.npz"))
 FORCE_MODEL_SIGNALS = {"sleeve_actuator_force", "engagement_state", "dog_angle", "energy_impact"}
 #: The bound where the reference reproduces itself to better than it.
 RTOL = 1e-12
+#: The plant of the reference: the kinematic engagement model (timed servos, PHYSICS.md §3).
+KINEMATIC_PLANT = {"engagement_model": 0}
+#: The controller of the reference: none of the policies that came with the force model
+#: (anti-jerk damping, the stage-2 hold on the dog torque estimate, blocked-engagement
+#: pulses, the engagement slip; issue 15) —
+#: the overspeed limit stays at its default, as it was when the traces were checked with
+#: it switched on (it does not bite in these scenarios, or they would not agree).
+REFERENCE_CONTROLLER = {"anti_jerk_gain": 0.0, "disengage_torque": 0.0, "block_detect_time": 0.0,
+                        "engage_slip": 0.0}  # fmt: skip
+
+
+def reference_scenario(path: Path):
+    """The scenario at `path` with the reference's engagement model and controller."""
+    s = load(path)
+    plant = dataclasses.replace(s.plant, parameters={**s.plant.parameters, **KINEMATIC_PLANT})
+    ctl = dataclasses.replace(
+        s.controller, parameters={**s.controller.parameters, **REFERENCE_CONTROLLER}
+    )
+    return dataclasses.replace(s, plant=plant, controller=ctl)
 
 
 def round_off_band() -> float:
@@ -48,7 +73,7 @@ def round_off_band() -> float:
 def test_every_shipped_scenario_has_a_golden_file():
     from make_golden import scenarios
 
-    shipped = {p.stem for p in scenarios()}  # the kinematic model's (the force model's: none)
+    shipped = {p.stem for p in scenarios()}  # none selects the force model explicitly
     assert shipped == {p.stem for p in GOLDEN}, "run `make golden` to record the missing ones"
     assert len(shipped) < len(list((ROOT / "scenarios").glob("*.yaml")))  # force ones exist
 
@@ -64,7 +89,9 @@ def test_scenario_reproduces_its_golden_trace(golden):
     signals = [str(s) for s in g["signals"]]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = simulate(load(ROOT / "scenarios" / f"{golden.stem}.yaml"), "monolithic")
+        result = simulate(
+            reference_scenario(ROOT / "scenarios" / f"{golden.stem}.yaml"), "monolithic"
+        )
     assert result.error is None, result.error
     trace = result.trace
     assert len(trace) == int(g["n_rows"])

@@ -11,7 +11,11 @@ from plant import PlantParameters
 
 @pytest.fixture(scope="session")
 def params() -> PlantParameters:
-    return PlantParameters()
+    """The kinematic engagement model (PHYSICS.md §3): the scripted shifts here drive its
+    timed servos, and the continuous reference (ReferencePlant) they are checked against
+    integrates that model. The force model (§7, the default) has its own oracle
+    (ForceReferencePlant) and invariants in test_engagement_force.py."""
+    return PlantParameters(engagement_model=0.0)
 
 
 @pytest.fixture(scope="session")

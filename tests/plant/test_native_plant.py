@@ -187,7 +187,7 @@ def test_step_array_is_step(plant):
 def test_core_save_restore_is_bit_for_bit_through_a_shift():
     from plant_runs import run_scripted
 
-    p = PlantParameters()
+    p = PlantParameters(engagement_model=0.0)  # the kinematic model's events (below)
     run = run_scripted(p, gears=(2,), seconds=0.15)
     plant, driver = run.plant, run.driver
     core = plant._core
@@ -260,7 +260,8 @@ def test_trace_matches_the_python_step(tmp_path):
         [sys.executable, "-c", _REF_RUN, str(REF), str(out), str(seconds)], check=True, env=env
     )
     ref, ref_events = pickle.load(open(out, "rb"))  # noqa: SIM115
-    run = run_scripted(PlantParameters(), gears=(2, 3, 2, 1), seconds=seconds)
+    # the pure-Python implementation had the kinematic engagement model only
+    run = run_scripted(PlantParameters(engagement_model=0.0), gears=(2, 3, 2, 1), seconds=seconds)
     # the outputs added since the pure-Python implementation (the force engagement model's)
     # come after its columns
     new = np.array(run.outputs, dtype=float)[:, : ref.shape[1]]

@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
-from plant import Plant, PlantInputs, PlantParameters, consistent_initial_state
+from plant import Plant, PlantInputs, consistent_initial_state
+from plant import PlantParameters as _PlantParameters
 from plant.synchronizer import SleeveModel, SleeveServo, free_fly_frequency
+
+#: The kinematic engagement model's synchronizer (PHYSICS.md §3: timed servos, the dog held
+#: while |λ| > dog_release_torque); the force model's (§7, the default) is tested in
+#: test_engagement_force.py.
+PlantParameters = functools.partial(_PlantParameters, engagement_model=0.0)
 
 H = 1e-4
 

@@ -168,6 +168,8 @@ static const ParamSpec PARAMS[] = {
     SPEC(block_free_torque, "N.m", 0.0, INFINITY, 0),
     SPEC(block_free_time, "s", 0.0, INFINITY, 0),
     SPEC(block_max_tries, "1", 0.0, INFINITY, 0),
+    SPEC(engage_slip, "rad/s", 0.0, INFINITY, 1),
+    SPEC(engage_slip_position, "m", 0.0, INFINITY, 0),
 };
 #define N_PARAMS ((int)(sizeof PARAMS / sizeof PARAMS[0]))
 
@@ -548,12 +550,34 @@ static int drive_requests(CamtController *m, double t, int engaged, double wf, d
     return enter(m, t, CAMT_STAGE_RELEASE, reason);
 }
 
+/* The anti-jerk damping torque (PHYSICS.md §8) in gear eg: −K·(ω1 − i_g·ω_wheel) [N·m], a
+ * damper across the shuffle mode (ω1 − i_g·ω_wheel is the twist rate of the shafts between
+ * motor and wheels referred to the motor); zero in neutral and when off. */
+static double anti_jerk_torque(const CamtController *m, int eg, double w1, double ww) {
+    if (eg == 0 || m->p.anti_jerk_gain <= 0.0) return 0.0;
+    return -m->p.anti_jerk_gain * (w1 - m->ratios[eg - 1] * ww);
+}
+
+/* The engagement slip s* [rad/s]: engage_slip signed as the torque demand (the backlash
+ * then closes on the flank that carries the reinstated torque); 0 when off. */
+static double engage_slip_target(const CamtControllerParams *p, double Td) {
+    return (Td < 0.0 ? -1.0 : 1.0) * p->engage_slip;
+}
+
+/* Stage 3's exit window: |slip − s*| below this. Without a slip target the tolerance; with
+ * one at most s*, so that the window (0, 2 s*) has the chosen sign. */
+static double sync_window(const CamtControllerParams *p) {
+    return p->engage_slip > 0.0 && p->engage_slip < p->sync_slip_tolerance
+               ? p->engage_slip
+               : p->sync_slip_tolerance;
+}
+
 /* Exit condition, gear check and timeout of the current shift stage. */
 static int advance(CamtController *m, double t, int eg, double xs, double w1, double i_m,
-                   double wf) {
+                   double wf, double Td) {
     CamtControllerState *s = &m->s;
     const CamtControllerParams *p = &m->p;
-    char a[NUM], b[NUM], c[NUM], reason[CAMT_CONTROLLER_REASON_SIZE];
+    char a[NUM], b[NUM], c[NUM], d_[NUM], reason[CAMT_CONTROLLER_REASON_SIZE];
     int stage = s->stage;
     double elapsed = t - s->t0;
     double KT = p->KT;
@@ -584,7 +608,8 @@ static int advance(CamtController *m, double t, int eg, double xs, double w1, do
     case CAMT_STAGE_SPEED_SYNC: {
         double slip = w1 - s->i_T * wf;
         if (eg != 0) return fault(m, t, "gear %d engaged during speed sync", eg);
-        if (elapsed / p->t_speed >= 1.0 && fabs(slip) < p->sync_slip_tolerance) {
+        if (elapsed / p->t_speed >= 1.0 &&
+            fabs(slip - engage_slip_target(p, Td)) < sync_window(p)) {
             snprintf(reason, sizeof reason, "speeds synchronized (slip %s rad/s)",
                      py_g(a, slip, 3));
             s->block_position = xs;
@@ -594,8 +619,13 @@ static int advance(CamtController *m, double t, int eg, double xs, double w1, do
             return enter(m, t, CAMT_STAGE_ENGAGE, reason);
         }
         if (elapsed > p->t_speed + p->speed_sync_timeout_margin)
-            return fault(m, t, "timeout after %s s: slip %s rad/s not within %s rad/s",
-                         py_g(a, elapsed, 4), py_g(b, slip, 4), py_g(c, p->sync_slip_tolerance, 6));
+        {
+            char of[NUM + 16] = ""; /* the slip target, when there is one */
+            if (p->engage_slip > 0.0)
+                snprintf(of, sizeof of, " of %s rad/s", py_g(d_, engage_slip_target(p, Td), 6));
+            return fault(m, t, "timeout after %s s: slip %s rad/s not within %s rad/s%s",
+                         py_g(a, elapsed, 4), py_g(b, slip, 4), py_g(c, sync_window(p), 6), of);
+        }
         break;
     }
     case CAMT_STAGE_ENGAGE: {
@@ -696,7 +726,7 @@ CamtStatus camt_controller_step(CamtController *m, double t, double h,
     if (stage == CAMT_STAGE_DRIVING) {
         if (s->queued || p->auto_shift) stage = drive_requests(m, t, eg, wf, w1);
     } else if (stage != CAMT_STAGE_FAULT) {
-        stage = advance(m, t, eg, xs, w1, i_m, wf);
+        stage = advance(m, t, eg, xs, w1, i_m, wf, Td);
     }
 
     double wref = w1, tq, F;
@@ -708,8 +738,10 @@ CamtStatus camt_controller_step(CamtController *m, double t, double h,
         F = 0.0;
         break;
     case CAMT_STAGE_SPEED_SYNC: {
-        double rate;
-        wref = camt_speed_reference(t, s->t0, p->t_speed, s->i_T, wf, s->dw0, &rate);
+        /* the profile from the measured speed (Δω0) to the synchronous speed plus s* */
+        double rate, target = engage_slip_target(p, Td);
+        wref = camt_speed_reference(t, s->t0, p->t_speed, s->i_T, wf, s->dw0 - target, &rate) +
+               target;
         tq = camt_speed_loop_torque(&m->speed_gains, &s->speed, wref, rate, w1);
         gsel = 0;
         F = p->sleeve_force_command;
@@ -727,8 +759,15 @@ CamtStatus camt_controller_step(CamtController *m, double t, double h,
         break;
     case CAMT_STAGE_ENGAGE:
         tq = 0.0;
+        /* at the teeth, out of gear: hold the engagement slip s* (signed as the demand, so
+         * that the backlash closes on the flank that will carry it) with a proportional
+         * speed loop; the free motor side needs no integral (PHYSICS.md §7, issue 15) */
+        if (p->engage_slip > 0.0 && eg == 0 && xs >= p->engage_slip_position)
+            tq = -m->speed_gains.Kp *
+                 ((w1 - s->i_T * inputs[CAMT_CONTROLLER_IN_OUTPUT_SPEED]) -
+                  engage_slip_target(p, Td));
         if (t < s->free_until) /* a freeing pulse, alternating in sign */
-            tq = (s->block_tries % 2 ? 1.0 : -1.0) * p->block_free_torque;
+            tq += (s->block_tries % 2 ? 1.0 : -1.0) * p->block_free_torque;
         gsel = s->target;
         F = p->sleeve_force_command;
         break;
@@ -750,11 +789,12 @@ CamtStatus camt_controller_step(CamtController *m, double t, double h,
         if (stage == CAMT_STAGE_DISENGAGE) s->pulling = gsel == 0;
         break;
     }
-    /* not in stage 1: a damper across the shafts would resist their unwinding, i.e. the
-     * release itself */
+    /* in gear: driving, a stage 2 that still holds the gear, reinstatement. Not in stage 1:
+     * the shafts' twist follows the torque with a lag of K·(their compliance, 8e-3 rad/N·m
+     * referred to the motor in gear 1), 40 ms at 5 N·m·s/rad, so a damper there holds the
+     * dog torque up at the end of the release and stage 2 opens on it (a jerk spike) */
     if (eg != 0 && (stage == CAMT_STAGE_DRIVING || stage == CAMT_STAGE_REINSTATE ||
                     stage == CAMT_STAGE_DISENGAGE)) {
-        double i_g = m->ratios[eg - 1];
         /* overspeed protection: no driving torque that would take ω1 beyond the limit */
         if (p->overspeed_gain > 0.0 &&
             (stage == CAMT_STAGE_DRIVING || stage == CAMT_STAGE_REINSTATE)) {
@@ -763,7 +803,7 @@ CamtStatus camt_controller_step(CamtController *m, double t, double h,
         }
         /* anti-jerk (PHYSICS.md §8): a damper across the shuffle mode, zero in steady state;
          * after the limit, so that it also damps the ringing the limit's torque cut starts */
-        if (p->anti_jerk_gain > 0.0) tq -= p->anti_jerk_gain * (w1 - i_g * ww);
+        if (p->anti_jerk_gain > 0.0) tq += anti_jerk_torque(m, eg, w1, ww); /* not −0 + 0 */
     }
     double limit = m->T_max;
     if (tq > limit)
