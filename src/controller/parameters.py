@@ -270,11 +270,12 @@ class ControllerParameters:
     overspeed_gain: float = _param(
         15.0, "N.m.s/rad",
         "in gear (driving and reinstatement) the torque reference is limited to "
-        "K·(max_motor_speed − overspeed_margin − ω1), so the motor does not drive itself "
-        "beyond max_motor_speed",
+        "K·(max_motor_speed − overspeed_margin − max(ω1, i_g·ω_wheel)), so the motor does "
+        "not drive itself beyond max_motor_speed (the wheels' speed through the gear: ω1 "
+        "lags it while the shafts unwind, and catches up when a shift releases them)",
         "200 N·m are cut back over the 13 rad/s below the margin: a sharper cut sets the "
         "shuffle mode ringing, whose swing (~3.5 rad/s at 15 N·m·s/rad from full torque) the "
-        "margin absorbs; the paper's scenarios (<= 655 rad/s) stay untouched; 0 = off",
+        "margin absorbs; the golden traces (kinematic model, <= 655 rad/s) stay untouched; 0 = off",
         "[E] issue 15", min_inclusive=True,
     )  # fmt: skip
     disengage_torque: float = _param(

@@ -199,10 +199,6 @@ def test_tooth_on_tooth_scenario_is_blocked_then_freed_and_engages():
     assert not np.any(stage == int(Stage.FAULT))
 
 
-@pytest.mark.xfail(strict=True, reason="the 1→2 upshift requested at 1.0 s while the overspeed "
-                   "limit brakes the motor at the limit (-60 N·m) releases that braking torque: "
-                   "the shafts swing the motor to 696.5 rad/s in stages 1-2, where the limit "
-                   "does not act (README, The controller)")  # fmt: skip
 def test_downshift_scenario_stays_below_the_motor_speed_limit():
     c = _scenario("downshift_overspeed_2_1")
     limit = ControllerParameters().max_motor_speed

@@ -795,10 +795,14 @@ CamtStatus camt_controller_step(CamtController *m, double t, double h,
      * dog torque up at the end of the release and stage 2 opens on it (a jerk spike) */
     if (eg != 0 && (stage == CAMT_STAGE_DRIVING || stage == CAMT_STAGE_REINSTATE ||
                     stage == CAMT_STAGE_DISENGAGE)) {
-        /* overspeed protection: no driving torque that would take ω1 beyond the limit */
+        /* overspeed protection: no driving torque that would take ω1 beyond the limit. On
+         * the larger of ω1 and the wheels' speed through the gear: while the torque falls
+         * the shafts unwind and ω1 lags the wheels (by 6 rad/s in gear 1 at the limit);
+         * the motor catches up with them once the gear is released */
         if (p->overspeed_gain > 0.0 &&
             (stage == CAMT_STAGE_DRIVING || stage == CAMT_STAGE_REINSTATE)) {
-            double cap = p->overspeed_gain * (p->max_motor_speed - p->overspeed_margin - w1);
+            double w_rigid = m->ratios[eg - 1] * ww, w = w1 > w_rigid ? w1 : w_rigid;
+            double cap = p->overspeed_gain * (p->max_motor_speed - p->overspeed_margin - w);
             if (tq > cap) tq = cap;
         }
         /* anti-jerk (PHYSICS.md §8): a damper across the shuffle mode, zero in steady state;
