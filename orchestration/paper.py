@@ -10,8 +10,12 @@ co-simulation of the two FMUs and writes into the output folder:
 * ``comparison.png`` — peak jerk and shift duration against t_D (and against the release /
   reinstatement duration and the speed-phase duration of the controlled experiments);
 * ``README.md`` — a table of the per-shift metrics per scenario, PHYSICS.md §6 invariants 10–14
-  (and the synchronizer friction energy) checked on the runs, and one section per paper
-  conclusion: what the simulation shows, and where and why it differs from the paper.
+  (and the synchronizer friction energy) checked on the runs, the engagement per shift
+  (disengage time, second bump, blocked time, impact energy, dog speed difference at contact),
+  what the force engagement model (PHYSICS.md §7, the default) changed against the kinematic
+  model the study was first made with (each scenario rerun in-process with
+  ``KINEMATIC_REFERENCE``: ``runs_kinematic/NAME/``), and one section per paper conclusion:
+  what the simulation shows, and where and why it differs from the paper.
 
 Scenarios are recognized by file name: ``paper_figN_tdMS`` (a paper figure: up- and
 down-shifts at one t_D), ``paper_release_MSms`` (only t_release = t_reinstate varied) and
@@ -44,6 +48,15 @@ _FIGURE = re.compile(r"paper_fig(\d+)_td\d+$")
 _RELEASE = re.compile(r"paper_release_\d+ms$")
 _SPEED = re.compile(r"paper_speedphase_\d+ms$")
 
+#: The study's first model, for the comparison: the kinematic engagement model (PHYSICS.md
+#: §3) and none of the controller policies that came with the force model (issue 15) — what
+#: tests/golden pins the scenarios to.
+KINEMATIC_REFERENCE = {
+    "plant": {"engagement_model": 0},
+    "controller": {"anti_jerk_gain": 0.0, "disengage_torque": 0.0, "block_detect_time": 0.0,
+                   "engage_slip": 0.0},
+}  # fmt: skip
+
 # PHYSICS.md §6 tolerances (not to be loosened here)
 INV10_LOW, INV10_HIGH = -0.05, 0.30
 INV12_JERK_REL, INV12_TIME_ABS = 0.01, 0.020
@@ -70,6 +83,8 @@ class StudyRun:
     steps: int
     png: Path
     plant_params: object
+    #: the shifts of the same scenario with KINEMATIC_REFERENCE (None: not run)
+    kinematic: list[dict] | None = None
 
 
 def classify(stem: str) -> tuple[str, int | None]:
@@ -99,6 +114,22 @@ def slow_release_jerk(plant_params, gear: int, t_stage: float, torque: float) ->
     i = p.total_ratio(gear)
     m_eff = (i * i * (p.J1 + p.J2) + p.Jeq + p.J4 + p.J6 + p.J5 + p.J7) / p.r_t**2
     return PSI_MAX_SLOPE * torque * i / (t_stage * p.r_t * m_eff)
+
+
+def kinematic_shifts(path: Path, out_dir: Path) -> list[dict] | None:
+    """The scenario's shift metrics with KINEMATIC_REFERENCE (in-process, no plot)."""
+    import dataclasses
+
+    s = load(path)
+    plant = dataclasses.replace(
+        s.plant, parameters={**s.plant.parameters, **KINEMATIC_REFERENCE["plant"]}
+    )
+    ctl = dataclasses.replace(
+        s.controller, parameters={**s.controller.parameters, **KINEMATIC_REFERENCE["controller"]}
+    )
+    s = dataclasses.replace(s, plant=plant, controller=ctl)
+    outcome = run_scenario(s, out_dir / "runs_kinematic" / s.name, "monolithic", True, False)
+    return outcome.metrics["shifts"] if outcome.exit_code == 0 else None
 
 
 def run_one(path: Path, out_dir: Path, backend: str, index: str) -> StudyRun:
@@ -147,7 +178,7 @@ def run_one(path: Path, out_dir: Path, backend: str, index: str) -> StudyRun:
     return StudyRun(
         scenario.name, kind, figure, t_rel, t_spd, t_rei, torque, shifts, outcome.exit_code,
         outcome.failures, None if r.error is None else str(r.error), wall, r.steps_done, png,
-        plant_params,
+        plant_params, kinematic_shifts(path, out_dir),
     )  # fmt: skip
 
 
@@ -166,6 +197,17 @@ def _first(run: StudyRun, from_gear: int = 1, to_gear: int = 2) -> dict | None:
         if s["from_gear"] == from_gear and s["to_gear"] == to_gear:
             return s
     return None
+
+
+def _alignment(shift: dict) -> float:
+    """The time the engagement teeth took to align [s]: the second bump (chamfer indexing) and
+    tooth-on-tooth blocking (0 when the plant does not report them)."""
+    return (shift.get("second_bump_time") or 0.0) + (shift.get("blocked_time") or 0.0)
+
+
+def net_duration(shift: dict) -> float:
+    """The shift time less the teeth's alignment [s] (invariant 12's figure)."""
+    return shift["duration"] - _alignment(shift)
 
 
 def checks(runs: list[StudyRun]) -> list[Check]:
@@ -204,22 +246,25 @@ def checks(runs: list[StudyRun]) -> list[Check]:
     else:
         out.append(Check("11 monotone peak jerk", None, "fewer than two release durations"))
 
-    # 12: speed phase only moves the shift time
+    # 12: speed phase only moves the shift time (net of the teeth's alignment: the second
+    # bump and a block last 0 to tens of ms depending on where the teeth meet, PHYSICS.md §7)
     pts = [(r.t_speed, _first(r)) for r in speed if _first(r)]
     if len(pts) >= 2:
         t_ref, s_ref = pts[len(pts) // 2]
         lines, ok = [], True
         for t, s in pts:
             dj = s["peak_jerk"] / s_ref["peak_jerk"] - 1
-            dt = (s["duration"] - s_ref["duration"]) - (t - t_ref)
+            dt = (net_duration(s) - net_duration(s_ref)) - (t - t_ref)
             good = abs(dj) < INV12_JERK_REL and abs(dt) <= INV12_TIME_ABS
             ok &= good
             lines.append(
                 f"t_speed {1e3 * t:g} ms: jerk {s['peak_jerk']:.2f} m/s³ ({100 * dj:+.2f} %), "
-                f"duration {s['duration']:.3f} s (off the expected shift by {1e3 * dt:+.1f} ms)"
+                f"duration {s['duration']:.3f} s, {1e3 * _alignment(s):.1f} ms of it the teeth's "
+                f"alignment (off the expected shift by {1e3 * dt:+.1f} ms)"
             )
-        out.append(Check("12 speed-phase duration: jerk within 1 %, shift time moves by the "
-                         "change ± 20 ms", ok, "; ".join(lines)))  # fmt: skip
+        out.append(Check("12 speed-phase duration: jerk within 1 %, shift time net of the "
+                         "teeth's alignment moves by the change ± 20 ms", ok,
+                         "; ".join(lines)))  # fmt: skip
     else:
         out.append(Check("12 speed phase", None, "fewer than two speed-phase durations"))
 
@@ -455,6 +500,47 @@ def metrics_table(run: StudyRun) -> list[str]:
     return lines
 
 
+def _ms(x) -> str:
+    return _cell(None if x is None else 1e3 * x, ".1f")
+
+
+def engagement_table(runs: list[StudyRun]) -> list[str]:
+    """Per shift of every run: the engagement figures of the force model (PHYSICS.md §8)."""
+    head = ["scenario", "shift", "disengage [ms]", "second bump [ms]", "blocked [ms]",
+            "impact energy [J]", "dog slip at contact [rad/s]", "sync energy [J]"]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in runs:
+        for s in r.shifts:
+            lines.append("| " + " | ".join([
+                r.name, _shift_label(s), _ms(s["stages"].get("disengage")),
+                _ms(s.get("second_bump_time")), _ms(s.get("blocked_time")),
+                _cell(s.get("impact_energy"), ".2e"), _cell(s.get("dog_contact_slip"), ".2f"),
+                _cell(s.get("sync_friction_energy"), ".2e"),
+            ]) + " |")  # fmt: skip
+    return lines
+
+
+def change_table(runs: list[StudyRun]) -> list[str]:
+    """Per shift: the kinematic model's figures → the force model's (same scenario)."""
+    head = ["scenario", "shift", "duration [s]", "disengage [ms]", "peak jerk [m/s³]",
+            "peak in", "torque hole [N·s]"]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in runs:
+        if not r.kinematic:
+            continue
+        for s, k in zip(r.shifts, r.kinematic, strict=False):
+            lines.append("| " + " | ".join([
+                r.name, _shift_label(s),
+                f"{_cell(k['duration'], '.3f')} → {_cell(s['duration'], '.3f')}",
+                f"{_ms(k['stages'].get('disengage'))} → {_ms(s['stages'].get('disengage'))}",
+                f"{_cell(k['peak_jerk'], '.1f')} → {_cell(s['peak_jerk'], '.1f')}",
+                s.get("_peak_stage", "?"),
+                f"{_cell(k['torque_hole_impulse'], '.0f')} → "
+                f"{_cell(s['torque_hole_impulse'], '.0f')}",
+            ]) + " |")  # fmt: skip
+    return lines
+
+
 def td_table(figures: list[StudyRun]) -> list[str]:
     """Peak jerk and shift duration per shift (rows) for each t_D (columns)."""
     if not figures:
@@ -523,11 +609,7 @@ def conclusions(runs: list[StudyRun], found: list[Check]) -> list[str]:
         "**Differs / why.** The magnitudes depend on the vehicle and driveline parameters: the "
         "paper's Table 1 is lost, and PHYSICS.md §4 supplies engineering estimates [E] (mass, "
         "ratios, inertias, stiffnesses) — agreement with the paper's ≈ 30 m/s³ is a plausibility "
-        "check on those estimates, not a reproduction. The fast (20 ms) case is also "
-        "longer here than the paper's stage duration suggests: after a 20 ms release the "
-        "driveline rings and the sleeve can only leave the dog teeth near a zero crossing of "
-        "the hub torque, so disengagement takes up to ~0.33 s (the paper's spring–damper "
-        "delays do not model the torque that locks the dog teeth).",
+        "check on those estimates, not a reproduction." + _fast_disengage(figures),
         "",
     ]
 
@@ -555,9 +637,18 @@ def conclusions(runs: list[StudyRun], found: list[Check]) -> list[str]:
             f"demand grows ({holes}), which a driver feels as a longer loss of acceleration "
             "(the paper's 'longer periods of vehicle deceleration' at t_D = 400 ms). "
             "The speed phase cannot be made arbitrarily short either: the speed loop "
-            "(ω_s = 150 rad/s) must bring the slip inside the 2 rad/s engagement tolerance "
+            "(ω_s = 150 rad/s) must bring the slip into the engagement window "
             f"(stage 3 lasted {_speed_sync_times(runs)}), and the motor's voltage and current "
-            f"limits bound how fast the rotor can change speed ({_limits(runs)}).",
+            f"limits bound how fast the rotor can change speed ({_limits(runs)}). With the "
+            "engagement teeth modelled the gear-change time also carries their alignment — "
+            "the second bump and any block, "
+            + ", ".join(
+                f"{1e3 * _alignment(_first(r)):.1f} ms at {1e3 * r.t_speed:g} ms"
+                for r in speed
+                if _first(r)
+            )
+            + " — set by where the teeth happen to meet, not by the speed phase: invariant 12 "
+            "compares the shift times net of it.",
         ]
     else:
         out.append("Not checked: no speed-phase experiment in this report.")
@@ -579,12 +670,14 @@ def conclusions(runs: list[StudyRun], found: list[Check]) -> list[str]:
         )
     out += [
         "",
-        "**Differs / caveat.** The model, like the paper, assumes every engagement succeeds: it "
-        "has no dog-tooth blocking, butting or angular alignment, no speed-sensor noise or "
-        "delay beyond one communication step, and the engagement tolerance (2 rad/s) is a "
-        "controller parameter. Removing the cone is therefore supported only as far as the "
-        "motor can hold the slip that small in a real vehicle; the simulation shows the "
-        "friction work is negligible, not that a dog clutch alone engages reliably.",
+        "**Differs / caveat.** Unlike the paper, the force engagement model (PHYSICS.md §7) "
+        "has dog-tooth angles: blocking on the flat tips, indexing on the chamfers, the "
+        "flank impact. " + _engagement_summary(runs) + " The model has no speed-sensor "
+        "noise or delay beyond one communication step, and the engagement slip window is a "
+        "controller choice (`engage_slip`, `sync_slip_tolerance`). Removing the cone is "
+        "therefore supported only as far as the motor can hold the slip that small in a real "
+        "vehicle: the simulation shows that the friction work is negligible and that the "
+        "teeth engage without a fault here, not that a dog clutch alone engages reliably.",
         "",
     ]
     return out
@@ -625,6 +718,50 @@ def _fast_release(series: list[StudyRun]) -> str:
         "period of the driveline's shuffle mode (5.8 Hz in gear 1, PHYSICS.md §4), the "
         "driveline's compliance filters the step and rings, and jerk no longer scales with "
         "1/t_D — shortening the release further buys little time and much oscillation."
+    )
+
+
+def _fast_disengage(figures: list[StudyRun]) -> str:
+    fast = [r for r in figures if r.t_release < 0.1]
+    if not fast:
+        return ""
+    r = fast[0]
+    now = [s["stages"].get("disengage", 0.0) for s in r.shifts]
+    then = [s["stages"].get("disengage", 0.0) for s in (r.kinematic or [])]
+    text = (
+        f" At t_D = {1e3 * r.t_release:g} ms the disengage stage takes "
+        f"{1e3 * min(now):.0f}–{1e3 * max(now):.0f} ms here: with the force engagement model "
+        "the sleeve leaves the dog teeth under load, once the controller's estimate of the "
+        "dog torque is below `disengage_torque` (the pull-out itself needs only |λ| below "
+        "F r/(μ_dog + tan β) ≈ 148 N·m)"
+    )
+    if then:
+        text += (
+            f"; the kinematic model, which holds the sleeve while |λ| > 5 N·m and so waits "
+            f"for a zero crossing of the ringing hub torque, took "
+            f"{1e3 * min(then):.0f}–{1e3 * max(then):.0f} ms"
+        )
+    return text + "."
+
+
+def _engagement_summary(runs: list[StudyRun]) -> str:
+    shifts = [s for r in runs for s in r.shifts if s.get("completed")]
+    if not shifts or all(s.get("blocked_time") is None for s in shifts):
+        return "These runs carry no engagement figures (a plant without the optional outputs)."
+
+    def top(name):
+        vals = [s[name] for s in shifts if s.get(name) is not None]
+        return max(vals) if vals else None
+
+    blocked = [s for s in shifts if (s.get("blocked_time") or 0.0) > 0.0]
+    faults = sum(1 for r in runs for s in r.shifts if s.get("fault"))
+    slip, energy, bump = top("dog_contact_slip"), top("impact_energy"), top("second_bump_time")
+    return (
+        f"Over these {len(shifts)} shifts the teeth met on a flat tip in {len(blocked)} "
+        f"(blocked up to {1e3 * (top('blocked_time') or 0.0):.1f} ms), the chamfers indexed "
+        f"for up to {1e3 * (bump or 0.0):.1f} ms (the second bump), the flanks met with up to "
+        f"{_cell(slip, '.2f')} rad/s and dissipated up to {_cell(energy, '.2e')} J in the "
+        f"impact; {faults} shift{'s' if faults != 1 else ''} ended in a fault."
     )
 
 
@@ -691,6 +828,37 @@ def write_readme(runs: list[StudyRun], found: list[Check], out_dir: Path, backen
     for c in found:
         lines.append(f"| {c.name} | {_verdict(c)} | {c.detail} |")
     lines.append("")
+    lines += [
+        "## Engagement per shift (force engagement model, PHYSICS.md §7–8)",
+        "",
+        "Disengage: the time in stage 2 (sleeve pulled to neutral); second bump: the time the "
+        "chamfers index the gear into the entry window (`engagement_state` 2); blocked: the "
+        "time tooth-on-tooth on the flat tips (state 1); impact energy: ΔE_impact of the flank "
+        "impacts; dog slip at contact: |ω2 − i·ω3| just before the first flank impact; sync "
+        "energy: the cone's friction work.",
+        "",
+        *engagement_table(runs),
+        "",
+    ]
+    if any(r.kinematic for r in runs):
+        from controller import ControllerParameters
+
+        lines += [
+            "## What the force engagement model changed",
+            "",
+            "The study was first made with the kinematic engagement model (timed servos, the "
+            "dog held while |λ| > 5 N·m; PHYSICS.md §3) and without issue 15's controller "
+            "policies. Each scenario rerun that way (in-process, `runs_kinematic/NAME/`) "
+            "against this report's runs, kinematic → force: the sleeve now leaves the teeth "
+            "under load once the estimated dog torque is below `disengage_torque` "
+            f"({ControllerParameters().disengage_torque:g} N·m), "
+            "the anti-jerk damps the shuffle mode in gear and in a stage 2 that still holds "
+            "the gear, stage 3 ends at a small slip of the demand's sign, and the teeth index, "
+            "block and impact instead of meshing on a timed profile.",
+            "",
+            *change_table(runs),
+            "",
+        ]
     lines += conclusions(runs, found)
     lines += ["## Scenarios", ""]
     order = {"figure": 0, "release": 1, "speed": 2, "other": 3}

@@ -27,14 +27,20 @@ def test_peak_jerk_strictly_decreases_as_release_and_reinstatement_grow(runs):
 
 
 def test_speed_phase_duration_moves_only_the_shift_time(runs):
-    """Invariant 12 / conclusion 2: only t_speed varied (50 / 200 / 400 ms)."""
+    """Invariant 12 / conclusion 2: only t_speed varied (50 / 200 / 400 ms). The shift time is
+    taken net of the engagement teeth's alignment (second bump and blocking: 0 to 60 ms here,
+    set by where the teeth happen to meet, PHYSICS.md §7), which the speed phase does not
+    control; the alignment is reported, not hidden: it is part of the duration."""
+    from orchestration.paper import net_duration
+
     shifts = {ms: only_shift(runs.file(f"paper_speedphase_{ms}ms")[0]) for ms in (50, 200, 400)}
     ref = shifts[200]
     for ms, s in shifts.items():
         assert s["stages"]["speed_sync"] == pytest.approx(ms / 1e3, abs=5e-3)  # really varied
         assert abs(s["peak_jerk"] / ref["peak_jerk"] - 1) < 0.01, (ms, s["peak_jerk"])
-        moved = s["duration"] - ref["duration"]
+        moved = net_duration(s) - net_duration(ref)
         assert abs(moved - (ms - 200) / 1e3) <= 0.020, (ms, moved)
+        assert s["duration"] >= net_duration(s)
 
 
 def test_speed_phase_files_differ_only_in_t_speed():
@@ -85,14 +91,14 @@ def test_every_shift_at_td_200ms_completes_in_under_a_second(runs):
 
 
 def test_speed_synchronized_engagement_leaves_little_cone_friction_work(runs):
-    """Conclusion 3: the motor's speed loop ends stage 3 with |slip| < sync_slip_tolerance
-    (2 rad/s), so the cone removes at most that slip from the motor side: ≤ ½(J1+J2)·tol² =
-    0.12 J, against hundreds of J for the whole speed change. Measured ≤ 0.006 J (t_D = 20 ms,
-    Figure 6 sequence), 0 J at 0.2 s."""
+    """Conclusion 3: the motor's speed loop ends stage 3 with the slip in its window around
+    the engagement slip s* (engage_slip = 2 rad/s: (0, 4) rad/s), so the cone removes at most
+    that slip from the motor side: ≤ ½(J1+J2)·(|s*| + w)² = 0.48 J, against hundreds of J for
+    the whole speed change."""
     for stem in ("paper_fig6_td20", "paper_release_20ms", "paper_speedphase_50ms"):
         metrics, params = runs.file(stem)
         bound = sync_energy_bound(params)
-        assert bound == pytest.approx(0.12)
+        assert bound == pytest.approx(0.5 * (params.J1 + params.J2) * 4.0**2)
         for s in metrics["shifts"]:
             assert 0.0 <= s["sync_friction_energy"] <= bound, (stem, s)
     # the comparison the bound is made against: a 1→2 upshift at 10 m/s without speed control
