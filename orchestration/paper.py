@@ -664,9 +664,10 @@ def conclusions(runs: list[StudyRun], found: list[Check]) -> list[str]:
     if sync:
         out.append(
             f"**Shown** ({_verdict(sync)}): {sync.detail}. The motor's speed loop brings the "
-            "slip inside the stage-3 exit tolerance before the sleeve reaches the cone, so the "
-            "cone has (almost) nothing left to do: its work is bounded by ½(J1+J2)·tol², "
-            "orders of magnitude below the kinetic-energy change the speed phase makes."
+            "slip into the stage-3 exit window before the sleeve reaches the cone, so the "
+            "cone has (almost) nothing left to do: its work is bounded by ½(J1+J2)·(|s*| + w)² "
+            "(s* the engagement slip, w the window's half width), orders of magnitude below "
+            "the kinetic-energy change the speed phase makes."
         )
     out += [
         "",
@@ -757,7 +758,7 @@ def _engagement_summary(runs: list[StudyRun]) -> str:
     faults = sum(1 for r in runs for s in r.shifts if s.get("fault"))
     slip, energy, bump = top("dog_contact_slip"), top("impact_energy"), top("second_bump_time")
     return (
-        f"Over these {len(shifts)} shifts the teeth met on a flat tip in {len(blocked)} "
+        f"Over these {len(shifts)} shifts the teeth met on a flat tip in {len(blocked)} of them "
         f"(blocked up to {1e3 * (top('blocked_time') or 0.0):.1f} ms), the chamfers indexed "
         f"for up to {1e3 * (bump or 0.0):.1f} ms (the second bump), the flanks met with up to "
         f"{_cell(slip, '.2f')} rad/s and dissipated up to {_cell(energy, '.2e')} J in the "

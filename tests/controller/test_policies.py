@@ -189,10 +189,10 @@ def test_tooth_on_tooth_scenario_is_blocked_then_freed_and_engages():
     t, state, stage = c["time"], c["engagement_state"], c["shift_stage"]
     blocked = t[state == 1]
     assert blocked.size > 0  # it really met the flat tips
-    # freed within 100 ms. With the engagement slip (stage 3 ends at 0 < slip < 4 rad/s) the
-    # residual slip sweeps the 0.8° flat tip in 6.3 ms, before the 10 ms block detection;
-    # the freeing pulses are tested on 8° tips below
+    # detected after 10 ms and freed within 100 ms (11.0 ms measured: the first pulse)
     assert blocked[-1] - blocked[0] <= 0.1
+    pulse = (t >= blocked[0]) & (t <= blocked[-1]) & (np.abs(c["torque_reference"]) == 10.0)
+    assert np.any(pulse)
     after = t > blocked[-1]
     assert np.any(state[after] == 2) and state[-1] == 3  # indexed, then engaged
     assert c["engaged_gear"][-1] == 2

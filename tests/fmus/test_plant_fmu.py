@@ -82,9 +82,12 @@ def test_model_description_is_the_port_declaration(plant_fmu):
 
 
 def test_packed_fmu_equals_the_python_component(plant_fmu, tmp_path):
-    steps = 7000  # through release, dog release, unmesh, free fly, cone lock, mesh
+    steps = 7000  # through pull-out, unmesh, free fly, cone lock, ring index, entry, impact
     inputs, expected, plant = _python_trace(PlantParameters(), steps)
-    assert {"unmesh", "lock", "mesh"} <= {e.kind for e in plant.events}
+    # the force engagement model's (the default, PHYSICS.md §7) chain of events
+    assert {"pull_out", "unmesh", "lock", "ring_index", "enter", "impact"} <= {
+        e.kind for e in plant.events
+    }
     result = run_probe(
         {"fmu": str(plant_fmu), "h": H, "steps": steps, "parameters": INIT,
          "inputs": inputs, "outputs": OUT},

@@ -226,7 +226,10 @@ def test_the_projects_controller_shifts_the_rigid_plant(fmus, tmp_path, capsys):
     plant = (
         f"{{fmu: {fmus['plant']}, port_map: {fmus['plant_map']}, parameters: {{slip_tol: 0.4}}}}"
     )
-    scenario = _scenario(tmp_path, "rigid", plant=plant, controller="{parameters: {t_D: 0.1}}",
+    # this plant's "cone" lets the sleeve pass only below slip_tol = 0.4 rad/s and never
+    # removes slip itself: no engagement slip (engage_slip, issue 15), synchronize to zero
+    scenario = _scenario(tmp_path, "rigid", plant=plant,
+                         controller="{parameters: {t_D: 0.1, engage_slip: 0.0}}",
                          simulation="simulation: {step: 1.0e-4, stop_time: 1.2}\n")  # fmt: skip
     assert main(["check-fmu", str(fmus["plant"]), "--role", "plant", "--scenario",
                  str(scenario)]) == 0  # fmt: skip

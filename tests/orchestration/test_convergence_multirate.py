@@ -57,9 +57,22 @@ def test_controller_every_k_holds_the_command_between_its_samples(tmp_path):
     assert np.all(blocks[:, :3] == blocks[:, :1]) and np.any(np.diff(blocks[:, 3]) != 0)
 
 
+#: The order study on the kinematic engagement model and the controller without issue 15's
+#: policies: the force model's engagement is a chain of decisions (the dog opened below a dog
+#: torque estimate that differences ω1 over the controller's period, where the teeth meet:
+#: window, chamfer or flat tip) that switch between the levels, and an error estimate of
+#: order 1 needs a trajectory that only converges (measured with them: 0.64 instead of 1.22).
+KINEMATIC = """\
+plant: {parameters: {engagement_model: 0}}
+controller: {parameters: {t_D: 0.05, anti_jerk_gain: 0.0, disengage_torque: 0.0,
+                          block_detect_time: 0.0, engage_slip: 0.0}}
+"""
+
+
 def test_study_explains_its_setup_and_shows_order_1_for_held_inputs(tmp_path, capsys):
     path = tmp_path / "s.yaml"
-    path.write_text(RAMP.replace("COUPLING", "gauss-seidel"))
+    ramp = RAMP.replace("COUPLING", "gauss-seidel")
+    path.write_text(ramp.replace("controller: {parameters: {t_D: 0.05}}\n", KINEMATIC))
     out = tmp_path / "conv"
     assert main(["convergence", str(path), "--levels", "3", "--fine", "8", "--out", str(out)]) == 0
     printed = capsys.readouterr().out

@@ -20,10 +20,15 @@ from plant.energy import FLOWS
 
 pytestmark = pytest.mark.integration
 
-# a fast release and reinstatement: the driveline rings after the shift (PHYSICS.md §8)
+# a fast release and reinstatement: the driveline rings after the shift (PHYSICS.md §8). On
+# the kinematic engagement model and without issue 15's controller policies: the anti-jerk
+# (on by default) damps the very ringing this scenario is for, and the force model's cone
+# slips for several steps at the engagement slip, where this one acts for less than a step
 RINGING = """\
 name: ringing
-controller: {parameters: {t_release: 0.02, t_speed: 0.1, t_reinstate: 0.02}}
+plant: {parameters: {engagement_model: 0}}
+controller: {parameters: {t_release: 0.02, t_speed: 0.1, t_reinstate: 0.02, anti_jerk_gain: 0.0,
+                          disengage_torque: 0.0, block_detect_time: 0.0, engage_slip: 0.0}}
 simulation: {step: 1.0e-4, stop_time: 1.2}
 initial: {gear: 1, vehicle_speed: 10.0}
 driver:
@@ -136,7 +141,8 @@ record: {interval: 1.0e-4}
 def test_controller_fault_names_its_reason_and_leaves_strict_json(tmp_path, capsys):
     """Stage 2 times out (disengage_timeout far below the ~0.2 s the sleeve needs): the
     ShiftController.fmu faults; its reason is the controller's own event."""
-    text = RINGING.replace("t_reinstate: 0.02}", "t_reinstate: 0.02, disengage_timeout: 0.01}")
+    text = RINGING.replace("engage_slip: 0.0}", "engage_slip: 0.0, disengage_timeout: 0.01}")
+    assert text != RINGING
     code, out = _run(tmp_path, text)
     assert code == 1
     captured = capsys.readouterr()

@@ -22,8 +22,11 @@ def test_peak_jerk_strictly_decreases_as_release_and_reinstatement_grow(runs):
         only_shift(runs.file(f"paper_release_{ms}ms")[0])["peak_jerk"] for ms in (20, 200, 400)
     ]
     assert all(b < a for a, b in itertools.pairwise(jerks)), jerks
-    # and not by a hair: the paper's point is a large effect (measured 179 / 67 / 31.5)
-    assert jerks[0] > 2 * jerks[1] and jerks[1] > 1.5 * jerks[2], jerks
+    # and not by a hair: the paper's point is a large effect (measured 109 / 67.4 / 31.5).
+    # From 200 to 400 ms the peak halves with 1/t_D (invariant 10); at 20 ms the release is
+    # shorter than the shuffle period and the peak is the damped ringing's (the anti-jerk's:
+    # 179 without it), no longer ~1/t_D, so the first step is the smaller one
+    assert jerks[0] > 1.5 * jerks[1] and jerks[1] > 2 * jerks[2], jerks
 
 
 def test_speed_phase_duration_moves_only_the_shift_time(runs):
