@@ -6,6 +6,8 @@ name: upshift_1_2_align
 description: 1→2 upshift at 200 N·m demand, t_D = 0.2 s, FMI 3 FMUs, events aligned
 plant:
   fmu: ../../fmus/build/CamtPlant-fmi3.fmu
+  parameters:
+    engagement_model: 0   # the kinematic engagement: the README's align figures were measured on it
 controller:
   fmu: ../../fmus/build/ShiftController-fmi3.fmu
   parameters:
