@@ -51,6 +51,8 @@ parameters:
   controller.t_release: {values: [0.05, 0.2]}     # [s]
   controller.t_reinstate: {values: [0.05, 0.2]}   # [s]
 metrics: [duration, peak_jerk, peak_jerk_lp10]
+constraints:
+  - {metric: peak_jerk_lp10, max: 80.0}   # [m/s³] shift impact, 10 Hz low-passed jerk
 pareto: {x: duration, y: peak_jerk}
 timeout: 120.0            # [s] per point
 """
