@@ -334,13 +334,7 @@ def run(
         if looping:  # k: the step that failed, or the steps done between two segments
             n_rec = k + 1
     finally:
-        for slave in (plant, controller):
-            try:
-                slave.terminate()
-            except Exception as exc:  # pragma: no cover - terminate must not hide the cause
-                print(
-                    f"warning: terminating {getattr(slave, 'name', slave)}: {exc}", file=sys.stderr
-                )
+        _terminate(plant, controller)
     if progress is not None and k != n:
         progress(k, n)
     if timed and k:
@@ -435,13 +429,7 @@ def _run_multirate(scenario: Scenario, plant, controller, progress, rows) -> Run
     except Exception as exc:  # a slave failure: keep what was computed
         error = exc
     finally:
-        for slave in (plant, controller):
-            try:
-                slave.terminate()
-            except Exception as exc:  # pragma: no cover - terminate must not hide the cause
-                print(
-                    f"warning: terminating {getattr(slave, 'name', slave)}: {exc}", file=sys.stderr
-                )
+        _terminate(plant, controller)
     if progress is not None:
         progress(j, n)
     return RunResult(
@@ -549,13 +537,7 @@ def _run_aligned(scenario: Scenario, plant, controller, progress, rows) -> RunRe
     except Exception as exc:  # a slave failure: keep what was computed
         error = exc
     finally:
-        for slave in (plant, controller):
-            try:
-                slave.terminate()
-            except Exception as exc:  # pragma: no cover - terminate must not hide the cause
-                print(
-                    f"warning: terminating {getattr(slave, 'name', slave)}: {exc}", file=sys.stderr
-                )
+        _terminate(plant, controller)
     if progress is not None:
         progress(k, n)
     return RunResult(
@@ -591,3 +573,13 @@ def recorded(rows: np.ndarray) -> int:
     """How many rows of a `rows` buffer were recorded (the leading rows with a time)."""
     missing = np.flatnonzero(np.isnan(rows[:, 0]))
     return int(missing[0]) if missing.size else len(rows)
+
+
+def _terminate(*slaves) -> None:
+    """Terminate every slave at the end of a run, whatever happened: a failing terminate is a
+    warning, so that it never hides the error that ended the run."""
+    for slave in slaves:
+        try:
+            slave.terminate()
+        except Exception as exc:  # pragma: no cover - terminate must not hide the cause
+            print(f"warning: terminating {getattr(slave, 'name', slave)}: {exc}", file=sys.stderr)
