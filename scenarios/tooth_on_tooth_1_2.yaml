@@ -2,9 +2,12 @@
 # engagement model, the engagement teeth of gear 2 set so that the sleeve meets them on the
 # flat tips. δ_2 drifts by the same amount whatever its start until the sleeve reaches the
 # tips (its rate is ω2 − i_2 ω3 and nothing acts on the teeth before), so the start angle
-# is the flat-tip centre π/36 minus that drift: 0.0874968 rad (the drift, −0.000230 rad, measured
-# in this scenario with dog_angle_initial = 0 and the default controller: the drift depends on
-# the controller's policies, so it is re-measured when they change). The sleeve is blocked at
+# is the flat-tip centre π/36 minus that drift: 0.0460005 rad (the drift, 0.0412659 rad, measured
+# in this scenario with dog_angle_initial = 0 and the default controller just before the
+# sleeve reaches the tips: the drift depends on the controller's policies, so it is
+# re-measured when they change). The flat tips are 2° wide (worn teeth; 0.8° new): on the
+# new tips the residual slip of ~2 rad/s alone slides them apart within ~7 ms, before any
+# controller could tell a block. The sleeve is blocked at
 # the tips (engagement_state 1) until the controller, seeing the sleeve stand still although synchronized for 10 ms, turns
 # the motor side off the flat tips with a 10 N·m pulse of 10 ms (issue 15 item 2); the
 # chamfer then indexes gear 2 into the entry window and it engages.
@@ -13,7 +16,8 @@ description: 1→2 upshift at 200 N·m, t_D = 0.2 s, force engagement model, blo
 plant:
   parameters:
     engagement_model: 1
-    dog_angle_initial: 0.08749677342157765
+    dog_angle_initial: 0.046000537743668066
+    flat_tip_width: 0.03490658503988659  # 2°: worn tips, see above
 controller:
   parameters:
     t_D: 0.2

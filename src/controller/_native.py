@@ -96,7 +96,8 @@ class State(_Struct):
         ("dw0", c_double), ("last_request", c_double), ("last_shift_duration", c_double),
         ("gear_from", c_int), ("target", c_int), ("queued", c_int),
         ("block_position", c_double), ("block_since", c_double), ("free_until", c_double),
-        ("w1_prev", c_double), ("block_tries", c_int), ("pulling", c_int),
+        ("w1_prev", c_double), ("block_speed", c_double), ("block_tries", c_int),
+        ("pulling", c_int),
         ("current", CurrentLoopState), ("speed", SpeedLoopState),
         ("fault_reason", c_char * REASON_SIZE), ("outputs", c_double * N_OUTPUTS),
     ]  # fmt: skip

@@ -251,14 +251,28 @@ class ControllerParameters:
     anti_jerk_gain: float = _param(
         5.0, "N.m.s/rad",
         "anti-jerk active damping in gear: the torque reference gets −K·(ω1 − i_g·ω_wheel) "
-        "(driving, torque release, disengage while the gear is still engaged, "
-        "reinstatement); 0 = off",
+        "while driving and in reinstatement (stage 2 has disengage_anti_jerk_gain); 0 = off",
         "a damper across the shuffle mode (motor vs. wheel speed through the ratio): no effect "
         "in steady state; 5 N·m·s/rad is about critical damping of gear 1's mode (motor side "
         "i²J_m + Jeq ≈ 9.7 kg·m² on the half-shafts' 2e4 N·m/rad: 2√(KJ)/i² ≈ 5.5); more "
         "overdamps it (the shafts then creep out of their twist and stage 2 waits longer)",
         "[E] issue 15; PHYSICS.md §8", min_inclusive=True,
     )  # fmt: skip
+    disengage_damping: bool = field(
+        default=False,
+        metadata={
+            "unit": "",
+            "description": "stage 2 keeps the anti-jerk damping on while the gear is still "
+            "engaged; false = the shafts unwind undamped",
+            "source": "[E] issue 15; PHYSICS.md §8",
+            "rationale": "undamped, the release's ringing carries λ through 0 a quarter "
+            "shuffle period after the release and the sleeve leaves there (1→2 at t_D = 20 ms: "
+            "stage 2 in 39 ms, rms jerk 64 m/s³ over the 0.3 s after stage 1, peak 179 m/s³); "
+            "damped, λ creeps out of its twist instead: stage 2 takes 88 ms, the rms falls to "
+            "47 m/s³ and the peak to 108 m/s³ (tests/controller/test_policies.py). The faster "
+            "shift by default, the comfort on request",
+        },
+    )
     disengage_hold_time: float = _param(
         0.0, "s",
         "stage 2 keeps the gear selected this long (the anti-jerk damping the ringing that "
@@ -297,9 +311,20 @@ class ControllerParameters:
         "stage 4: synchronized but the sleeve not advancing for this long is a blocked "
         "engagement (tooth-on-tooth); 0 = no detection",
         "the force engagement model blocks on the flat tips (PHYSICS.md §7); the sleeve "
-        "otherwise never stands still 10 ms in stage 4 (cone slip < 1 ms, chamfer indexing "
-        "a few ms)", "[E] issue 15",
+        "otherwise stands still in stage 4 only while a chamfer indexes, which block_torque "
+        "tells apart", "[E] issue 15",
         min_inclusive=True,
+    )  # fmt: skip
+    block_torque: float = _param(
+        1.5, "N.m",
+        "stage 4: the block timer restarts whenever the estimated torque on the motor side "
+        "|KT·I − c_m ω1 − J_m ω1'| reaches this (something turns it: the sleeve waits on a "
+        "chamfer, not on the flat tips)",
+        "a chamfer turns the free side with F r_t,e/(i1 tan γ): 7.2 N·m at 500 N in gear 2, "
+        "2.4 N·m at 250 N in gear 1, and takes up to sqrt(2(p/2 − f/2 − b/2) i1² J/T_idx) "
+        "≈ 47 ms at 500 N into gear 2, far beyond block_detect_time; on the flat tips nothing "
+        "acts (|λ̂| well below 1 N·m)",
+        "[E] issue 15; PHYSICS.md §7", min_inclusive=True,
     )  # fmt: skip
     block_free_torque: float = _param(
         10.0, "N.m", "the motor torque pulse that frees a blocked engagement",
@@ -349,10 +374,10 @@ class ControllerParameters:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if f.name == "auto_shift":
+            if isinstance(f.default, bool):
                 if not isinstance(value, bool):
                     raise ControllerParameterError(
-                        f"controller parameter 'auto_shift' must be true or false, got {value!r}"
+                        f"controller parameter {f.name!r} must be true or false, got {value!r}"
                     )
             elif isinstance(f.default, tuple):
                 object.__setattr__(self, f.name, _check_tuple(f, value))

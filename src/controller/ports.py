@@ -143,6 +143,10 @@ PARAMETER_PORTS: tuple[Port, ...] = _parameter_ports()
 PORTS: tuple[Port, ...] = INPUT_PORTS + OUTPUT_PORTS + PARAMETER_PORTS
 
 
+#: the Boolean parameters (an FMU hands them over as 0/1 or True/False)
+_BOOLEANS = {f.name for f in dataclasses.fields(ControllerParameters) if f.type in ("bool", bool)}
+
+
 def parameters_from_ports(values: dict[str, Any]) -> ControllerParameters:
     """ControllerParameters from parameter-port values (name_k entries gathered into tuples)."""
     tuples = {
@@ -159,7 +163,7 @@ def parameters_from_ports(values: dict[str, Any]) -> ControllerParameters:
                 gathered[field_name][int(name[len(prefix) :])] = value
                 break
         else:
-            overrides[name] = bool(value) if name == "auto_shift" else value
+            overrides[name] = bool(value) if name in _BOOLEANS else value
     for field_name, entries in gathered.items():
         if entries:
             overrides[field_name] = tuple(entries[k] for k in sorted(entries))

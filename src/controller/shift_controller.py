@@ -105,6 +105,7 @@ _STATE_SCALARS = (
 #: stage 4's blocked-engagement policy (issue 15); a state saved before it had none
 _STATE_POLICY = (
     "block_position", "block_since", "free_until", "w1_prev", "block_tries", "pulling",
+    "block_speed",
 )  # fmt: skip
 
 

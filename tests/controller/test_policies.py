@@ -4,6 +4,8 @@ force engagement model (PHYSICS.md §7) driven by the unchanged stage machine.""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -115,40 +117,77 @@ def _upshift_td20(**ctl):
 
 
 def test_force_model_upshift_at_t_d_20_ms_is_fast():
-    """The sleeve leaves under load (pull-out at F r/(μ_dog + tan β) ≈ 148 N·m) instead of
-    waiting ~0.33 s for |λ| < 5 N·m as the kinematic model does (0.441 s): with the
-    defaults the shift takes <= 0.25 s (0.166 s measured); without the anti-jerk stage 2
-    opens within 40 ms (39 ms measured, shift 0.194 s)."""
-    shift, _, _, _ = _upshift_td20()
-    assert shift <= 0.25
-    shift_off, disengage_off, _, _ = _upshift_td20(anti_jerk_gain=0.0)
-    assert shift_off <= 0.25
-    assert disengage_off <= 0.04
+    """The sleeve leaves under load instead of waiting ~0.33 s for |λ| < 5 N·m as the
+    kinematic model does (0.441 s): with the defaults the shift takes <= 0.25 s (0.157 s
+    measured), without the anti-jerk too; with stage 2 damped (disengage_damping) as well
+    (0.166 s)."""
+    for ctl in ({}, {"anti_jerk_gain": 0.0}, {"disengage_damping": True}):
+        shift, _, _, _ = _upshift_td20(**ctl)
+        assert shift <= 0.25, ctl
 
 
-@pytest.mark.xfail(strict=True, reason="issue 15's disengage <= 40 ms is not reached with the "
-                   "anti-jerk on: it damps the shafts' unwinding, and stage 2 waits for the dog "
-                   "torque to fall below disengage_torque (README, The controller)")  # fmt: skip
 def test_force_model_upshift_disengages_within_40_ms_with_the_defaults():
+    """Issue 15's disengage delay: the undamped shafts carry λ through 0 a quarter shuffle
+    period (43 ms in gear 1) after the release began, and the sleeve leaves there: stage 2
+    takes 39 ms. Damped (disengage_damping), λ creeps out of its twist: 88 ms."""
     _, disengage, _, _ = _upshift_td20()
     assert disengage <= 0.04
+    _, damped, _, _ = _upshift_td20(disengage_damping=True)
+    assert damped > 0.06
 
 
 def test_anti_jerk_lowers_the_ringing_after_the_release_at_t_d_20_ms():
     """Issue 15's anti-jerk figure, anti-jerk on (default) vs off, everything else default:
-    the rms of the jerk over the 0.3 s after stage 1 falls from 83 to 47 m/s³ (1.77x) and
-    the peak from 182 to 108 m/s³; the shift completes either way."""
+    the rms of the jerk over the 0.3 s after stage 1 falls from 87 to 64 m/s³ (1.36x: the
+    new gear's ringing is damped, the release's unwinding is not), the peak from 190 to 179
+    m/s³. With stage 2 damped too (disengage_damping): 47 m/s³ (1.85x), peak 108 m/s³, at
+    the cost of 49 ms more in stage 2."""
     _, _, rms_on, peak_on = _upshift_td20()
     _, _, rms_off, peak_off = _upshift_td20(anti_jerk_gain=0.0)
+    _, _, rms_damped, peak_damped = _upshift_td20(disengage_damping=True)
     assert rms_off > 50.0  # it rings without the damping: the comparison means something
-    assert rms_on <= rms_off / 1.7
+    assert rms_on <= rms_off / 1.3
     assert peak_on <= peak_off
+    assert rms_damped <= rms_off / 1.8
+    assert peak_damped <= 0.6 * peak_off
 
 
-@pytest.mark.xfail(strict=True, reason="issue 15's 3x is not reached (1.77x): the wheel "
-                   "torque cannot fall from 200 N·m without ringing faster than about half a "
-                   "shuffle period, so a damped release moves its deceleration into the "
-                   "window (README, The controller)")  # fmt: skip
+def test_no_controller_lowers_the_ringing_3x_with_the_sleeve_out_within_40_ms():
+    """Why issue 15's two figures exclude each other. Stage 2 out within 40 ms means the
+    vehicle's acceleration falls from a(t2) to the coast value a_c within ~50 ms of the end
+    of stage 1 (40 ms, then the hub and tyre modes, ~25 Hz, release the wheels' twist in a
+    quarter period), and within the same 0.3 s window it rises again to a_end in the new
+    gear. By Cauchy–Schwarz ∫j² ≥ Δa²/T for a change Δa over a time T, whatever the jerk's
+    shape, so any controller has rms ≥ √((Δa_r²/0.05 s + Δa_i²/0.25 s)/0.3 s): 42 m/s³,
+    about half the undamped 87 m/s³, not a third. (The defaults reach 64 m/s³; the damped
+    stage 2 47 m/s³ because it takes 88 ms.)"""
+    p = PlantParameters()
+    params = ControllerParameters.from_plant(p, t_D=0.02)
+    ctl, outs, _ = _drive(p, params, 1, 4.0, lambda t: 200.0, requests=((0.05, 2),),
+                          seconds=0.7)  # fmt: skip
+    events = [(e.time, e.to_stage) for e in ctl.events]
+    t2 = next(t for t, s in events if s == Stage.DISENGAGE)
+    t3 = next(t for t, s in events if s == Stage.SPEED_SYNC)
+    t4 = next(t for t, s in events if s == Stage.ENGAGE)
+    t = np.array([o.time for o in outs])
+    a = np.array([o.vehicle_acceleration for o in outs])
+    a2 = float(a[t >= t2][0])
+    a_coast = float(np.median(a[(t >= t3) & (t < t4)]))  # neutral: the road load alone
+    a_end = float(a[t < t2 + 0.3][-1])
+    dr, di = a2 - a_coast, a_end - a_coast
+    assert dr > 4.0 and di > 3.0  # the shift's two changes of acceleration [m/s²]
+    bound = math.sqrt((dr**2 / 0.05 + di**2 / 0.25) / 0.3)
+    _, _, rms_off, _ = _upshift_td20(anti_jerk_gain=0.0)
+    _, disengage, rms_on, _ = _upshift_td20()
+    assert disengage <= 0.04
+    assert rms_on >= bound  # the bound holds for the controller at hand
+    assert rms_off / bound < 3.0  # so 3x cannot be reached
+
+
+@pytest.mark.xfail(strict=True, reason="issue 15's 3x is not reached (1.36x; 1.85x with "
+                   "disengage_damping): with stage 2 out within 40 ms no controller can "
+                   "(test_no_controller_lowers_the_ringing_3x_with_the_sleeve_out_within_"
+                   "40_ms)")  # fmt: skip
 def test_anti_jerk_lowers_the_ringing_after_the_release_3x():
     _, _, rms_on, _ = _upshift_td20()
     _, _, rms_off, _ = _upshift_td20(anti_jerk_gain=0.0)
@@ -273,5 +312,7 @@ def test_engagement_slip_has_the_demands_sign_at_the_flanks(demand):
     sign = 1.0 if demand > 0 else -1.0
     assert 0.0 < sign * slip < 2.0 * ControllerParameters().engage_slip
     assert sign * at_contact > 0.0
-    _, without = _engagement(demand, engage_slip=1.0)  # too small against the ringing
+    # too small against the ringing that a damped stage 2 leaves (undamped, the shafts'
+    # ringing at the contact has the demand's sign here anyway)
+    _, without = _engagement(demand, engage_slip=1.0, disengage_damping=True)
     assert sign * without < 0.0

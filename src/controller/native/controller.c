@@ -160,11 +160,14 @@ static const ParamSpec PARAMS[] = {
     TSPEC(upshift_wheel_speeds, "rad/s"),
     TSPEC(downshift_wheel_speeds, "rad/s"),
     SPEC(anti_jerk_gain, "N.m.s/rad", 0.0, INFINITY, 1),
+    {"disengage_damping", BOOLEAN, offsetof(CamtControllerParams, disengage_damping), 0, "", 0.0,
+     0.0, 0},
     SPEC(disengage_hold_time, "s", 0.0, INFINITY, 1),
     SPEC(overspeed_gain, "N.m.s/rad", 0.0, INFINITY, 1),
     SPEC(overspeed_margin, "rad/s", 0.0, INFINITY, 1),
     SPEC(disengage_torque, "N.m", 0.0, INFINITY, 1),
     SPEC(block_detect_time, "s", 0.0, INFINITY, 1),
+    SPEC(block_torque, "N.m", 0.0, INFINITY, 1),
     SPEC(block_free_torque, "N.m", 0.0, INFINITY, 0),
     SPEC(block_free_time, "s", 0.0, INFINITY, 0),
     SPEC(block_max_tries, "1", 0.0, INFINITY, 0),
@@ -550,6 +553,14 @@ static int drive_requests(CamtController *m, double t, int engaged, double wf, d
     return enter(m, t, CAMT_STAGE_RELEASE, reason);
 }
 
+/* The estimated dog torque λ̂ = KT·I − c_m ω1 − J_m ω1' [N·m]: what the motor side's own
+ * torque balance leaves for the dog (in gear) or for a chamfer turning it (at the teeth); ω1'
+ * from the last sample's motor speed. */
+static double dog_torque_estimate(const CamtController *m, double w1, double i_m) {
+    const CamtControllerParams *p = &m->p;
+    return p->KT * i_m - p->c_m * w1 - p->J_m * (w1 - m->s.w1_prev) / m->s.h;
+}
+
 /* The anti-jerk damping torque (PHYSICS.md §8) in gear eg: −K·(ω1 − i_g·ω_wheel) [N·m], a
  * damper across the shuffle mode (ω1 − i_g·ω_wheel is the twist rate of the shafts between
  * motor and wheels referred to the motor); zero in neutral and when off. */
@@ -614,6 +625,7 @@ static int advance(CamtController *m, double t, int eg, double xs, double w1, do
                      py_g(a, slip, 3));
             s->block_position = xs;
             s->block_since = t;
+            s->block_speed = w1;
             s->free_until = -INFINITY;
             s->block_tries = 0;
             return enter(m, t, CAMT_STAGE_ENGAGE, reason);
@@ -637,14 +649,29 @@ static int advance(CamtController *m, double t, int eg, double xs, double w1, do
         if (eg != 0 && eg != target)
             return fault(m, t, "wrong gear %d engaged (target %d)", eg, target);
         /* blocked engagement (tooth-on-tooth, PHYSICS.md §7): synchronized, yet the sleeve has
-         * not advanced for block_detect_time: a torque pulse turns the motor side a little
-         * (the next pulse the other way); a fault after block_max_tries pulses */
+         * not advanced for block_detect_time while nothing turned the motor side: a torque
+         * pulse turns it a little (the next pulse the other way); a fault after
+         * block_max_tries pulses. A sleeve waiting on a chamfer is not blocked: the chamfer
+         * turns the motor side (F r_t,e/(i1 tan γ), 7 N·m at 500 N in gear 2) and indexes
+         * it within ~50 ms, and a pulse then would fight it. What turned the motor side is
+         * the mean of λ̂ over the wait, KT·I − c_m ω1 − J_m Δω1/Δt (the instantaneous λ̂
+         * carries the ±5 N·m of the K1 mode the cone lock rang) */
         if (p->block_detect_time > 0.0 && eg == 0) {
             double slip = w1 - s->i_T * wf;
-            if (fabs(xs - s->block_position) > 1e-5) {
+            if (isnan(s->block_speed) && t >= s->free_until) { /* a pulse ended: wait anew */
+                s->block_since = t;
+                s->block_speed = w1;
+            }
+            double waited = t - s->block_since;
+            int turned = waited > 0.0 && fabs(p->KT * i_m - p->c_m * w1 -
+                                              p->J_m * (w1 - s->block_speed) / waited) >=
+                                             p->block_torque;
+            if (fabs(xs - s->block_position) > 1e-5 ||
+                (turned && waited >= p->block_detect_time && t >= s->free_until)) {
                 s->block_position = xs;
                 s->block_since = t;
-            } else if (t >= s->free_until && t - s->block_since >= p->block_detect_time &&
+                s->block_speed = w1;
+            } else if (t >= s->free_until && waited >= p->block_detect_time &&
                        fabs(slip) < p->sync_slip_tolerance) {
                 if (s->block_tries >= (int)p->block_max_tries)
                     return fault(m, t,
@@ -654,6 +681,7 @@ static int advance(CamtController *m, double t, int eg, double xs, double w1, do
                 s->block_tries++;
                 s->free_until = t + p->block_free_time;
                 s->block_since = s->free_until;
+                s->block_speed = NAN;
                 LOG(m, t, "engagement blocked at sleeve_position = %s m: freeing pulse %d",
                     py_g(a, xs, 4), s->block_tries);
             }
@@ -781,7 +809,7 @@ CamtStatus camt_controller_step(CamtController *m, double t, double h,
          * §2); once the sleeve moves out it is not held back (disengage_timeout still
          * applies) */
         if (stage == CAMT_STAGE_DISENGAGE && eg != 0 && !s->pulling) {
-            double lam = p->KT * i_m - p->c_m * w1 - p->J_m * (w1 - s->w1_prev) / h;
+            double lam = dog_torque_estimate(m, w1, i_m);
             if (t - s->t0 < p->disengage_hold_time ||
                 (p->disengage_torque > 0.0 && fabs(lam) >= p->disengage_torque))
                 gsel = s->gear_from;
@@ -789,25 +817,31 @@ CamtStatus camt_controller_step(CamtController *m, double t, double h,
         if (stage == CAMT_STAGE_DISENGAGE) s->pulling = gsel == 0;
         break;
     }
-    /* in gear: driving, a stage 2 that still holds the gear, reinstatement. Not in stage 1:
-     * the shafts' twist follows the torque with a lag of K·(their compliance, 8e-3 rad/N·m
-     * referred to the motor in gear 1), 40 ms at 5 N·m·s/rad, so a damper there holds the
-     * dog torque up at the end of the release and stage 2 opens on it (a jerk spike) */
-    if (eg != 0 && (stage == CAMT_STAGE_DRIVING || stage == CAMT_STAGE_REINSTATE ||
-                    stage == CAMT_STAGE_DISENGAGE)) {
-        /* overspeed protection: no driving torque that would take ω1 beyond the limit. On
-         * the larger of ω1 and the wheels' speed through the gear: while the torque falls
-         * the shafts unwind and ω1 lags the wheels (by 6 rad/s in gear 1 at the limit);
-         * the motor catches up with them once the gear is released */
-        if (p->overspeed_gain > 0.0 &&
-            (stage == CAMT_STAGE_DRIVING || stage == CAMT_STAGE_REINSTATE)) {
+    /* in gear: the in-gear policies act on the torque reference */
+    if (eg != 0 && stage != CAMT_STAGE_ENGAGE && stage != CAMT_STAGE_FAULT) {
+        /* overspeed protection (driving, release, a stage 2 that still holds the gear,
+         * reinstatement): no driving torque that would take ω1 beyond the limit. On the
+         * larger of ω1 and the wheels' speed through the gear: while the torque falls the
+         * shafts unwind and ω1 lags the wheels (by 6 rad/s in gear 1 at the limit), then
+         * swings past them; the motor catches up with them once the gear is released */
+        if (p->overspeed_gain > 0.0) {
             double w_rigid = m->ratios[eg - 1] * ww, w = w1 > w_rigid ? w1 : w_rigid;
             double cap = p->overspeed_gain * (p->max_motor_speed - p->overspeed_margin - w);
             if (tq > cap) tq = cap;
         }
         /* anti-jerk (PHYSICS.md §8): a damper across the shuffle mode, zero in steady state;
-         * after the limit, so that it also damps the ringing the limit's torque cut starts */
-        if (p->anti_jerk_gain > 0.0) tq += anti_jerk_torque(m, eg, w1, ww); /* not −0 + 0 */
+         * after the limit, so that it also damps the ringing the limit's torque cut starts.
+         * Driving and reinstatement. Not in stage 1: the shafts' twist follows the torque
+         * with a lag of K·(their compliance, 8e-3 rad/N·m referred to the motor in gear 1),
+         * 40 ms at 5 N·m·s/rad, so a damper there holds the dog torque up at the end of the
+         * release. In stage 2 only with disengage_damping (default off): undamped, the
+         * shafts unwind through λ = 0 a quarter shuffle period after the release and the
+         * sleeve leaves there; damped, λ creeps toward 0 and the sleeve waits (README, The
+         * controller) */
+        int damped = stage == CAMT_STAGE_DRIVING || stage == CAMT_STAGE_REINSTATE ||
+                     (stage == CAMT_STAGE_DISENGAGE && p->disengage_damping);
+        if (p->anti_jerk_gain > 0.0 && damped)
+            tq += anti_jerk_torque(m, eg, w1, ww); /* not −0 + 0 */
     }
     double limit = m->T_max;
     if (tq > limit)
@@ -887,7 +921,7 @@ size_t camt_controller_state_offset(int k) {
         OFF(w_f),      OFF(T_prev),       OFF(T0),           OFF(i_T),
         OFF(dw0),      OFF(last_request), OFF(last_shift_duration), OFF(gear_from),
         OFF(target),   OFF(queued),       OFF(block_position), OFF(block_since),
-        OFF(free_until), OFF(w1_prev),    OFF(block_tries), OFF(pulling),
+        OFF(free_until), OFF(w1_prev),    OFF(block_speed), OFF(block_tries), OFF(pulling),
         OFF(current),   OFF(speed),
         OFF(fault_reason), OFF(outputs)};
     return k >= 0 && k < (int)(sizeof offsets / sizeof offsets[0]) ? offsets[k] : 0;

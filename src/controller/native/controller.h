@@ -112,6 +112,7 @@ typedef struct {
      * when, the end of the running freeing pulse [s], the pulses so far */
     double block_position, block_since, free_until;
     double w1_prev; /* the motor speed of the last sample, for the dog-torque estimate */
+    double block_speed; /* ω1 at block_since (NaN: take it when the running pulse ends) */
     int block_tries;
     int pulling;    /* stage 2 has started to pull the sleeve (it is not held back again) */
     CamtCurrentLoopState current;
