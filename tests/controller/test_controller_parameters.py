@@ -84,6 +84,7 @@ def test_frozen():
         ("omega_s", 2500.0, r"'omega_s' = 2500.0 rad/s must be below 'omega_c'"),
         ("sleeve_neutral_position", 9e-3, r"must be below 'sleeve_engaged_position'"),
         ("auto_shift", 1, r"'auto_shift' must be true or false"),
+        ("disengage_damping", 0.0, r"'disengage_damping' must be true or false"),
     ],
 )
 def test_invalid_values_name_field_value_and_range(name, value, match):

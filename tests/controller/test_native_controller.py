@@ -380,7 +380,7 @@ def _core_message(overrides) -> str:
 def _bad_values():
     for f in dataclasses.fields(ControllerParameters):
         meta = f.metadata
-        if f.name == "auto_shift":
+        if isinstance(f.default, bool):  # auto_shift, disengage_damping: no range
             continue
         lo, hi = meta["minimum"], meta["maximum"]
         bad = [math.nan, math.inf, -math.inf, -1.0, lo - 1e-300 if meta["min_inclusive"] else lo]
