@@ -298,12 +298,11 @@ class ControllerParameters:
         "not below this (then pulls; disengage_timeout still applies); 0 = pull at once",
         "the force engagement model lets the sleeve out below F r/(μ_dog + tan β) ≈ 148 N·m "
         "at 500 N; opening at a large λ is a jerk spike (1→2 at t_D = 20 ms: 611 m/s³ "
-        "pulling at once); at t_D = 0.2 s the release leaves λ ringing at ±45 N·m, and "
-        "opening at 20 N·m gives 94 m/s³ against the release's own 56 m/s³ (PHYSICS.md §6 "
-        "invariant 10); at t_D = 0.4 s opening at 10 N·m gives 48 m/s³ against 28 m/s³, at "
-        "5 N·m 31.5 m/s³ as the kinematic model's |λ| < 5 N·m did. So when to open is the "
-        "controller's choice, and 5 N·m keeps the slow releases' peak where invariant 10 "
-        "puts it",
+        "pulling at once). After the release of scenarios/paper_release_200ms.yaml (peak "
+        "67 m/s³ in stage 1) opening at 20 N·m gives 104 m/s³, at 5 N·m 50 m/s³; after "
+        "paper_release_400ms's (31.5 m/s³) 10 N·m gives 51 m/s³, 5 N·m 28.5 m/s³ (the "
+        "undamped stage 2 of the defaults). So when to open is the controller's choice, and "
+        "5 N·m keeps the slow releases' peak where PHYSICS.md §6 invariant 10 puts it",
         "[E] issue 15", min_inclusive=True,
     )  # fmt: skip
     block_detect_time: float = _param(

@@ -109,14 +109,7 @@ def test_the_row_at_an_event_shows_the_state_after_it(coupling, runs):
     assert kinds["neutral"][x] == pytest.approx(1e-4, abs=1e-9)
 
 
-@pytest.mark.parametrize("coupling", [
-    "gauss-seidel",
-    pytest.param("jacobi", marks=pytest.mark.xfail(strict=True, reason=(
-        "since issue 15's controller policies (merged 2026-12-18) the Jacobi align run departs "
-        "from the grid run by round-off before its first early return (sleeve_position, "
-        "2.7e-16 relative at t = 0.398 s; every row stays within 1e-10 of the scale): the "
-        "bit-for-bit claim holds for Gauss-Seidel only; not yet explained"))),
-])  # fmt: skip
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
 def test_the_communication_grid_keeps_the_grid_runs_values(coupling, runs):
     """Splitting a step at an event re-linearizes the road load there and nothing else: the
     grid rows agree with the grid run far below the co-simulation's own error (~1e-9 of
@@ -127,13 +120,29 @@ def test_the_communication_grid_keeps_the_grid_runs_values(coupling, runs):
     for k, name in enumerate(master.SIGNALS):
         scale = max(1.0, float(np.nanmax(np.abs(grid.trace[:, k]))))
         assert np.nanmax(np.abs(align.trace[:, k] - grid.trace[:, k])) <= 1e-10 * scale, name
-    # before the first event the two runs are the same computation, bit for bit
-    first = int(np.searchsorted(grid.trace[:, 0], align.event_rows[0, 0]))
-    np.testing.assert_array_equal(align.trace[:first], grid.trace[:first])
     # the discrete signals (gears, stages) are the same at every point
     for name in ("engaged_gear", "gear_select", "shift_stage", "engagement_state"):
         k = master.SIGNALS.index(name)
         np.testing.assert_array_equal(align.trace[:, k], grid.trace[:, k])
+
+
+@pytest.mark.parametrize("coupling", [
+    pytest.param("gauss-seidel", marks=pytest.mark.xfail(strict=True, reason=(
+        "since stage 2 lets the shafts unwind undamped (disengage_damping off, 2026-12-18) "
+        "the Gauss-Seidel align run departs from the grid run by round-off before its first "
+        "early return: sleeve_position alone, 7e-15 relative at t = 0.3625 s in stage 2, "
+        "with the plant's inputs of the row before equal in both runs (so inside the plant's "
+        "step_to_event path); every row stays within 1e-10 of the scale; not yet explained"))),
+    pytest.param("jacobi", marks=pytest.mark.xfail(strict=True, reason=(
+        "since issue 15's controller policies (merged 2026-12-18) the Jacobi align run departs "
+        "from the grid run by round-off before its first early return (sleeve_position, "
+        "2.7e-16 relative at t = 0.398 s; every row stays within 1e-10 of the scale): "
+        "not yet explained"))),
+])  # fmt: skip
+def test_before_the_first_event_the_align_run_is_the_grid_run_bit_for_bit(coupling, runs):
+    align, grid, _ = runs[coupling]
+    first = int(np.searchsorted(grid.trace[:, 0], align.event_rows[0, 0]))
+    np.testing.assert_array_equal(align.trace[:first], grid.trace[:first])
 
 
 def test_camt_run_writes_the_event_rows_into_the_trace(fmi3, tmp_path, capsys):

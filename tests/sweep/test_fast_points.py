@@ -25,8 +25,9 @@ from camt.orchestration.studies.sweep import (
     run_sweep,
 )
 
-# 1→2 at 0.05 s with 50 ms stages, 6000 steps; at V_dc = 230 V the plant rejects the speed
-# phase's voltage mid-run (a failed point: its error must come through unchanged too)
+# 1→2 at 0.05 s with 50 ms stages, 6000 steps; at V_dc = 225 V the plant rejects the
+# controller's voltage mid-run as the back-EMF grows (at 47.7 ms; a failed point: its error
+# must come through unchanged too)
 BASE = """\
 name: tiny
 controller: {parameters: {t_D: 0.05}}
@@ -39,7 +40,7 @@ name: fast_points
 base: base.yaml
 parameters:
   controller.t_release: [0.03, 0.06]
-  plant.V_dc: [360.0, 230.0]
+  plant.V_dc: [360.0, 225.0]
 metrics: [duration, peak_jerk, peak_jerk_lp10, torque_hole_impulse, stage_speed_sync]
 """
 #: the columns a run computes (the rest: where and how long it ran)

@@ -36,14 +36,15 @@ simulation: {step: 1.0e-4, stop_time: 0.6}
 initial: {gear: 1, vehicle_speed: 10.0}
 driver: {torque_demand: 200.0, shifts: [{at: 0.05, gear: 2}]}
 """
-# 4 points: two release durations × two supply voltages; at V_dc = 230 V the plant rejects
-# the controller's speed-phase voltage mid-run (the controller still limits to 360 V)
+# 4 points: two release durations × two supply voltages; at V_dc = 225 V the plant rejects
+# the controller's voltage mid-run as the back-EMF grows (the controller still limits to
+# 360 V)
 SWEEP = """\
 name: tiny_sweep
 base: base.yaml
 parameters:
   controller.t_release: [0.03, 0.06]
-  plant.V_dc: [360.0, 230.0]
+  plant.V_dc: [360.0, 225.0]
 metrics: [duration, peak_jerk, peak_jerk_lp10]
 constraints:
   - {metric: peak_jerk, max: 1000.0}
@@ -77,7 +78,7 @@ def test_dask_sweep_equals_points_one_by_one_records_failures_and_resumes(tmp_pa
                 assert float(row[m]) == ref[m]
             assert row["feasible"] == "true"
         else:
-            assert "exceeds the supply" in row["error"] and "V_dc = 230" in row["error"]
+            assert "exceeds the supply" in row["error"] and "V_dc = 225" in row["error"]
             assert row["status"] == "failed" and row["feasible"] == ""
     for name in ("pareto.png", "pareto.csv", "sensitivity.csv", "summary.md", "sweep.json"):
         assert (out / name).is_file(), name
@@ -107,7 +108,7 @@ def test_dask_sweep_equals_points_one_by_one_records_failures_and_resumes(tmp_pa
 def test_fmu_backend_on_dask_workers(tmp_path):
     """The FMUs are delivered to the workers and extracted once each; the rows equal the
     monolithic backend's (the FMUs wrap the same objects)."""
-    sweep = load_sweep(_write(tmp_path, SWEEP.replace("[360.0, 230.0]", "[360.0]")))
+    sweep = load_sweep(_write(tmp_path, SWEEP.replace("[360.0, 225.0]", "[360.0]")))
     out = tmp_path / "fmu"
     outcome = run_sweep(sweep, out, backend="fmu", workers=2)
     assert (outcome.ran, outcome.failed) == (2, 0)
