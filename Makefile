@@ -45,8 +45,12 @@ format: $(STAMP)
 	$(PY) -m ruff format .
 	$(PY) -m ruff check --fix .
 
+# The suite on PYTEST_WORKERS processes (pytest-xdist; a test file's tests stay in one
+# worker, so its module fixtures run once): about half the time on 2 cores.
+# PYTEST_WORKERS=0 runs everything in this one process.
+PYTEST_WORKERS ?= 2
 test: lint
-	$(PY) -m pytest
+	$(PY) -m pytest $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadfile)
 
 # The long fuzz campaign: every hypothesis test under tests/robustness on the "long" profile
 # (5000 cases per test instead of the fast profile's 60 in make test); each fuzz module
