@@ -854,9 +854,10 @@ def write_readme(runs: list[StudyRun], found: list[Check], out_dir: Path, backen
             "against this report's runs, kinematic → force: the sleeve now leaves the teeth "
             "under load once the estimated dog torque is below `disengage_torque` "
             f"({ControllerParameters().disengage_torque:g} N·m), "
-            "the anti-jerk damps the shuffle mode in gear and in a stage 2 that still holds "
-            "the gear, stage 3 ends at a small slip of the demand's sign, and the teeth index, "
-            "block and impact instead of meshing on a timed profile.",
+            "the anti-jerk damps the shuffle mode while driving and in reinstatement (a stage "
+            "2 that still holds the gear lets the shafts unwind undamped unless "
+            "`disengage_damping` is on), stage 3 ends at a small slip of the demand's sign, "
+            "and the teeth index, block and impact instead of meshing on a timed profile.",
             "",
             *change_table(runs),
             "",
