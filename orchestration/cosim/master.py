@@ -490,16 +490,18 @@ def _run_aligned(scenario: Scenario, plant, controller, progress, rows) -> RunRe
         plant_first = scenario.order[0] == "plant"
 
         def advance_plant(t: float, t_end: float) -> None:
-            tau = t
+            # a whole step is h itself, as the grid run passes it: (k+1)·h − k·h is h only
+            # to within an ulp, and an h that differs changes the step's round-off
+            tau, span = t, h
             while True:
-                reached, early = plant.step_to_event(tau, t_end - tau)
+                reached, early = plant.step_to_event(tau, span)
                 if not early:
                     return
                 plant.event_iteration(reached)
                 row = signals.copy()
                 row[0] = reached
                 events.append(row)
-                tau = reached
+                tau, span = reached, t_end - reached
 
         for k in range(n):
             t, t1 = t0 + k * h, t0 + (k + 1) * h

@@ -126,20 +126,11 @@ def test_the_communication_grid_keeps_the_grid_runs_values(coupling, runs):
         np.testing.assert_array_equal(align.trace[:, k], grid.trace[:, k])
 
 
-@pytest.mark.parametrize("coupling", [
-    pytest.param("gauss-seidel", marks=pytest.mark.xfail(strict=True, reason=(
-        "since stage 2 lets the shafts unwind undamped (disengage_damping off, 2026-12-18) "
-        "the Gauss-Seidel align run departs from the grid run by round-off before its first "
-        "early return: sleeve_position alone, 7e-15 relative at t = 0.3625 s in stage 2, "
-        "with the plant's inputs of the row before equal in both runs (so inside the plant's "
-        "step_to_event path); every row stays within 1e-10 of the scale; not yet explained"))),
-    pytest.param("jacobi", marks=pytest.mark.xfail(strict=True, reason=(
-        "since issue 15's controller policies (merged 2026-12-18) the Jacobi align run departs "
-        "from the grid run by round-off before its first early return (sleeve_position, "
-        "2.7e-16 relative at t = 0.398 s; every row stays within 1e-10 of the scale): "
-        "not yet explained"))),
-])  # fmt: skip
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
 def test_before_the_first_event_the_align_run_is_the_grid_run_bit_for_bit(coupling, runs):
+    """The same computation until the first early return: the align loop hands the plant h
+    itself for a whole step (not (k+1)·h − k·h, an ulp off: that alone departed by 7e-15 in
+    sleeve_position before the first event)."""
     align, grid, _ = runs[coupling]
     first = int(np.searchsorted(grid.trace[:, 0], align.event_rows[0, 0]))
     np.testing.assert_array_equal(align.trace[:first], grid.trace[:first])
