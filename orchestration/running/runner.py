@@ -158,16 +158,23 @@ def _sources_mtime() -> float:
     return max(f.stat().st_mtime for f in source_files())
 
 
-def ensure_default_fmus(scenario: Scenario, quiet: bool) -> None:
-    """(Re)build the project's FMUs when a scenario uses them and they are missing or older
-    than their sources, so that a run never uses a stale packed copy."""
-    used = [c for c in (scenario.plant, scenario.controller) if c.default_fmu]
-    if used and _stale([c.fmu for c in used]):
-        _build_default_fmus(DEFAULT_FMUS["plant"].parent, quiet)
-
-
 #: the FMI 3.0 builds of the project's FMUs, next to the FMI 2.0 ones (`make fmus`)
 FMI3_NAMES = ("CamtPlant-fmi3.fmu", "ShiftController-fmi3.fmu")
+
+
+def ensure_default_fmus(scenario: Scenario, quiet: bool) -> None:
+    """(Re)build the project's FMUs when a scenario uses them — by default, or named by their
+    path in the project's build folder (the FMI 3.0 scenarios do) — and they are missing or
+    older than their sources, so that a run never uses a stale packed copy."""
+    folder = DEFAULT_FMUS["plant"].parent
+    fmi2 = {p.resolve() for p in DEFAULT_FMUS.values()}
+    fmi3 = {(folder / name).resolve() for name in FMI3_NAMES}
+    named = {Path(c.fmu).resolve() for c in (scenario.plant, scenario.controller) if c.fmu}
+    default = any(c.default_fmu for c in (scenario.plant, scenario.controller))
+    if (default or named & fmi2) and _stale(list(DEFAULT_FMUS.values())):
+        _build_default_fmus(folder, quiet)
+    if named & fmi3 and _stale([folder / name for name in FMI3_NAMES]):
+        _build_fmi3_fmus(folder, quiet)
 
 
 def ensure_fmus_built(quiet: bool) -> Path:
@@ -177,11 +184,18 @@ def ensure_fmus_built(quiet: bool) -> Path:
     if _stale(list(DEFAULT_FMUS.values())):
         _build_default_fmus(folder, quiet)
     if _stale([folder / name for name in FMI3_NAMES]):
-        proc = subprocess.run([sys.executable, "-m", "camt.fmus.build_fmi3", "--out", str(folder)],
-                              capture_output=True, text=True)  # fmt: skip
-        if proc.returncode != 0:
-            raise RuntimeError(f"building the FMI 3.0 FMUs failed:\n{proc.stdout}{proc.stderr}")
+        _build_fmi3_fmus(folder, True)
     return folder
+
+
+def _build_fmi3_fmus(folder: Path, quiet: bool) -> None:
+    if not quiet:
+        print(f"building the FMI 3.0 FMUs into {folder} (missing or older than their sources) ...",
+              file=sys.stderr)  # fmt: skip
+    proc = subprocess.run([sys.executable, "-m", "camt.fmus.build_fmi3", "--out", str(folder)],
+                          capture_output=True, text=True)  # fmt: skip
+    if proc.returncode != 0:
+        raise RuntimeError(f"building the FMI 3.0 FMUs failed:\n{proc.stdout}{proc.stderr}")
 
 
 def _stale(fmus: list[Path]) -> bool:

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from camt.orchestration.cosim import master
-from camt.orchestration.running.runner import make_slaves, write_outputs
+from camt.orchestration.running.runner import ensure_default_fmus, make_slaves, write_outputs
 from camt.orchestration.scenario.language import Scenario, ScenarioError, load
 from camt.orchestration.studies.convergence import SIGNALS as CONVERGENCE_SIGNALS
 
@@ -252,6 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"event_alignment: {exc}", file=sys.stderr)
         return 2
     try:
+        ensure_default_fmus(scenario, quiet=False)  # never a stale packed copy
         print(report(study(scenario, args.repeat, args.fine)))
     except (RuntimeError, ValueError) as exc:
         print(f"event_alignment: {exc}", file=sys.stderr)
