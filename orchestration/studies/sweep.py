@@ -902,6 +902,26 @@ def run_sweep(
                         marks["last_cpu"] - marks["ready_cpu"])  # fmt: skip
 
 
+#: Dask settings of a sweep's client and LocalCluster (a LocalCluster's nannies pass them on
+#: to their workers). Diagnostics that cost the points CPU: measured idle, a 2-worker
+#: LocalCluster with the defaults takes ~90 ms/s of CPU in the parent (client, scheduler,
+#: nannies) and ~30 ms/s in each worker — ~8 % of 2 cores — and with these ~22 ms/s and
+#: ~9 ms/s (make bench-sweep reports the idle figures).
+DASK_CONFIG = {
+    # a point whose worker died runs once more elsewhere, then it is a failed row
+    "distributed.scheduler.allowed-failures": 1,
+    # the workers' statistical profiler samples every thread every 10 ms: ~15 ms of a
+    # worker's CPU per point, for a dashboard a LocalCluster does not even serve
+    "distributed.worker.profile.enabled": False,
+    # every server (scheduler, nanny, worker) wakes every 20 ms only to time its event loop
+    # (a warning when it was blocked for seconds): the largest idle cost
+    "distributed.admin.tick.interval": "1s",
+    # psutil's CPU, memory, disk and network counters for the dashboard, every 0.5 s in
+    # every server; the memory limits do not use it (distributed.worker.memory.*, untouched)
+    "distributed.admin.system-monitor.interval": "5s",
+}
+
+
 def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, scheduler, results, bar,
                  isolation="warm", marks=None):  # fmt: skip
     import logging
@@ -910,11 +930,7 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
-    # the workers' statistical profiler samples every thread every 10 ms: ~15 ms of a
-    # worker's CPU per point, for a dashboard a LocalCluster does not even serve
-    config = {"distributed.scheduler.allowed-failures": 1,
-              "distributed.worker.profile.enabled": False}  # fmt: skip
-    with dask.config.set(config):
+    with dask.config.set(DASK_CONFIG):
         if scheduler is None:
             n = workers or os.cpu_count() or 1
             cluster = LocalCluster(
