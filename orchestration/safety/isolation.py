@@ -18,7 +18,9 @@ Why a fresh interpreter rather than fork: a Python-written (pythonfmu) FMU runs 
 host's interpreter, and a Dask worker has threads; a spawned child shares no FMU binary, module or
 lock with the parent. Why files mapped into memory: the rows and the heartbeat written by the
 child live in the page cache, so they outlive its death (SIGKILL included) without a
-protocol; cleaning up is removing one folder. The heartbeat is a few float stores per call
+protocol; cleaning up is removing one folder. A warm child's rows (below) are an anonymous
+memory file (memfd) that parent and child hold open instead: no dirty pages for the kernel
+to write back to disk while the child records, no name to leave behind. The heartbeat is a few float stores per call
 (camt.orchestration.cosim.slaves.Heartbeat); the parent times how long it stays unchanged, so the
 hot
 path reads no clock. A child that outlives its parent (the parent was SIGKILLed) is killed by
@@ -81,6 +83,7 @@ from camt.orchestration.running import runner
 from camt.orchestration.scenario.language import Scenario
 
 MB = 1 << 20
+READY = b"r"  # a warm child's first byte on its done pipe: imported, ready for jobs
 WARM_MAX_POINTS = 500  # a warm child is replaced after this many points (bounds any slow leak)
 POLL_S = 0.05  # watchdog period; the child's exit wakes the parent at once (pidfd)
 LOG_TAIL = 20  # log messages kept in an error
@@ -317,7 +320,9 @@ class WarmChild:
         self.trace_clean = False  # its trace's time column was reset after the last job
         self.folder = Path(tempfile.mkdtemp(prefix="camt-warm-"))
         (self.folder / "tmp").mkdir()
+        self.trace_fd, self.trace = _shared_rows(self.folder)
         done_r, done_w = os.pipe()
+        kept = (done_w,) if self.trace_fd is None else (done_w, self.trace_fd)
         try:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", "camt.orchestration.safety.isolation", "--serve",
@@ -325,16 +330,25 @@ class WarmChild:
                  str(os.getpid()), repr(memory_mb or 0), str(done_w)],
                 env=dict(os.environ, TMPDIR=str(self.folder / "tmp")),
                 stdin=subprocess.PIPE,
-                pass_fds=(done_w,),
+                pass_fds=kept,  # the same numbers in the child: self.trace names its rows too
                 start_new_session=True,  # its own process group: killed as a whole; no Ctrl-C
             )  # fmt: skip
         except BaseException:
             os.close(done_r)
+            self._close_rows()
             shutil.rmtree(self.folder, ignore_errors=True)
             raise
         finally:
             os.close(done_w)
         self.done = done_r
+        self.ready = False  # its READY byte was read (wait_ready, or _watch at the first job)
+
+    def wait_ready(self, timeout_s: float) -> bool:
+        """Wait up to `timeout_s` for the child to have imported everything; whether it has
+        (False: it is still importing, or it died)."""
+        if not self.ready and select.select([self.done], [], [], timeout_s)[0]:
+            self.ready = os.read(self.done, 1) == READY
+        return self.ready
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -369,7 +383,30 @@ class WarmChild:
             self.proc.wait()
         with contextlib.suppress(OSError):
             os.close(self.done)
+        self._close_rows()
         shutil.rmtree(self.folder, ignore_errors=True)
+
+    def _close_rows(self) -> None:
+        if self.trace_fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(self.trace_fd)
+            self.trace_fd = None
+
+
+def _shared_rows(folder: Path) -> tuple[int | None, Path]:
+    """Where a warm child records its rows: an anonymous memory file (memfd) that parent and
+    child both hold open — (its descriptor, /proc/self/fd/N, a path valid in both since the
+    child inherits the same number) — else, without memfd (not Linux), folder/trace.
+    Why memory, not a file in the temporary folder: a MAP_SHARED file on disk has its dirty
+    pages written back by the kernel every few seconds and write-protected again, so the
+    child's next writes to them fault; a memfd has no backing store, no name, nothing to
+    leave behind when a parent is SIGKILLed, and its pages outlive the child (the parent's
+    descriptor) like the file's did."""
+    try:
+        fd = os.memfd_create("camt-warm-rows", os.MFD_CLOEXEC)  # CLOEXEC: no other child
+    except (AttributeError, OSError):
+        return None, folder / "trace"
+    return fd, Path(f"/proc/self/fd/{fd}")
 
 
 _WARM = threading.local()  # this thread's warm child (Dask workers may run several threads)
@@ -377,13 +414,17 @@ _ALL_WARM: list[WarmChild] = []  # closed at exit
 _SPARE: list[WarmChild] = []  # started ahead (prestart_warm_child), taken by the next thread
 
 
-def prestart_warm_child(memory_mb: float | None = Limits().memory_mb) -> None:
+def prestart_warm_child(memory_mb: float | None = Limits().memory_mb, wait_s: float = 0.0) -> None:
     """Start a warm child now, for the next point of this process that needs one: a sweep's
     worker plugin calls it when the worker starts, so that the child's interpreter start and
-    imports (~1 s) overlap the cluster's start-up instead of delaying the first point."""
+    imports (~1 s of CPU) are part of the cluster's start-up instead of delaying the first
+    point, or — on 2 cores, with the points of the other worker running — slowing them.
+    wait_s: how long to wait for the child to be ready [s] (0: not at all)."""
     child = WarmChild(memory_mb)
     _ALL_WARM.append(child)
     _SPARE.append(child)
+    if wait_s > 0:
+        child.wait_ready(wait_s)
 
 
 @atexit.register
@@ -453,14 +494,14 @@ def _run_warm(scenario: Scenario, backend: str, quiet: bool, limits: Limits, sum
     child = None
     try:
         child = _warm_child(limits.memory_mb)
-        shape = _write_job(job, scenario, backend, quiet, limits, child.folder / "trace",
+        shape = _write_job(job, scenario, backend, quiet, limits, child.trace,
                            child.trace_clean, summary)  # fmt: skip
         started = time.monotonic()
         if not child.submit(job):  # it died between two points: once more, in a new one
             _retire(child)
             child = _warm_child(limits.memory_mb)
             shutil.rmtree(job / "tmp", ignore_errors=True)
-            shape = _write_job(job, scenario, backend, quiet, limits, child.folder / "trace",
+            shape = _write_job(job, scenario, backend, quiet, limits, child.trace,
                                summary=summary)  # fmt: skip
             started = time.monotonic()
             child.submit(job)
@@ -472,7 +513,7 @@ def _run_warm(scenario: Scenario, backend: str, quiet: bool, limits: Limits, sum
         wall = time.monotonic() - started
         result, info, value = _outcome(
             job, child.proc, heartbeat, watch, limits, shape, wall, exited=not watch.done,
-            trace=child.folder / "trace",
+            trace=child.trace,
         )  # fmt: skip
         child.trace_clean = bool(info.get("trace_reset"))
         del heartbeat
@@ -521,10 +562,12 @@ def _watch(proc: subprocess.Popen, heartbeat: Heartbeat, limits: Limits, started
             if waits:
                 ready = select.select(waits, [], [], POLL_S)[0]
                 if done is not None and done in ready:
-                    w.done = os.read(done, 1) == b"\n"  # b"": the child is gone
+                    byte = os.read(done, 1)
+                    w.done = byte == b"\n"  # b"": the child is gone
                     if w.done:
                         return w
-                    waits.remove(done)
+                    if byte != READY:  # READY: imported (not waited for), the job comes next
+                        waits.remove(done)
                 if pidfd is not None and pidfd in ready:
                     return w
             if pidfd is None:
@@ -640,6 +683,7 @@ def _outcome(job, proc, heartbeat, w: _Watch, limits: Limits, shape, wall: float
             event_rows=payload.get("event_rows"),  # events: align (issue 17)
         )  # fmt: skip
         info["trace_reset"] = payload.get("trace_reset", False)
+        info["child_cpu_s"] = payload.get("cpu_s")
         return result, info, payload.get("summary") if summarized else None
     # the child did not finish: killed by the watchdog, or died
     info["vm_peak_mb"] = round(w.vm_peak_kb / 1024, 1)
@@ -794,6 +838,7 @@ def _serve(folder: Path, parent: int, memory_mb: float, done: int) -> None:
     from camt.orchestration.studies import sweep  # noqa: F401
 
     slaves.KEEP_LOADED = True  # its points load the same FMUs: each library once (slaves)
+    os.write(done, READY)  # imported: WarmChild.wait_ready
 
     tmp = str(folder / "tmp")
     for line in sys.stdin.buffer:
@@ -827,6 +872,7 @@ def _run_job(job: Path, spec: dict) -> np.memmap | None:
     told the job is done (a summarized run that succeeded: the parent reads no rows)."""
     import faulthandler
 
+    cpu0 = time.process_time()
     stack_file = open(job / "faulthandler.txt", "w")  # noqa: SIM115 - until the next job
     faulthandler.enable(stack_file, all_threads=True)  # a Python stack at a fatal signal
     from camt.orchestration.cosim import slaves
@@ -864,6 +910,7 @@ def _run_job(job: Path, spec: dict) -> np.memmap | None:
             value = _picklable(exc)
         payload["summary"] = value
         payload["trace_reset"] = True  # see _serve
+    payload["cpu_s"] = time.process_time() - cpu0  # the job's CPU in the child (make bench-sweep)
     tmp = job / "result.pkl.tmp"
     tmp.write_bytes(pickle.dumps(payload))
     tmp.replace(job / "result.pkl")

@@ -806,6 +806,11 @@ class SweepOutcome:
         return self.ran / self.wall_s if self.wall_s > 0 else 0.0
 
 
+#: the longest a worker's plugin waits for its warm child's imports [s] (~1 s; a slow
+#: machine's points then wait for the child themselves)
+WARM_START_WAIT_S = 30.0
+
+
 class FmuFilesPlugin(WorkerPlugin):
     """Dask worker plugin: delivers the FMU files to every worker once (local directory,
     keyed by SHA-256), so that a worker on another machine needs no shared file system."""
@@ -830,7 +835,9 @@ class FmuFilesPlugin(WorkerPlugin):
         if self.isolation == "warm":
             from camt.orchestration.safety.isolation import prestart_warm_child
 
-            prestart_warm_child()
+            # ready before the worker takes its first point: the sweep's points then start
+            # with every child imported (SweepOutcome.startup_s includes them)
+            prestart_warm_child(wait_s=WARM_START_WAIT_S)
         else:
             # a point's imports
             from camt.orchestration.metrics import shift  # noqa: F401
