@@ -20,11 +20,10 @@ lock with the parent. Why files mapped into memory: the rows and the heartbeat w
 child live in the page cache, so they outlive its death (SIGKILL included) without a
 protocol; cleaning up is removing one folder. A warm child's rows (below) are an anonymous
 memory file (memfd) that parent and child hold open instead: no dirty pages for the kernel
-to write back to disk while the child records, no name to leave behind. The heartbeat is a few float stores per call
-(camt.orchestration.cosim.slaves.Heartbeat); the parent times how long it stays unchanged, so the
-hot
-path reads no clock. A child that outlives its parent (the parent was SIGKILLed) is killed by
-the kernel (PR_SET_PDEATHSIG).
+to write back to disk while the child records, no name to leave behind. The heartbeat is a
+few float stores per call (camt.orchestration.cosim.slaves.Heartbeat); the parent times how
+long it stays unchanged, so the hot path reads no clock. A child that outlives its parent
+(the parent was SIGKILLed) is killed by the kernel (PR_SET_PDEATHSIG).
 
 Memory: RLIMIT_AS (address space) in the child, so an allocation beyond the limit fails
 inside the FMU (MemoryError in Python, NULL from malloc) instead of the machine swapping. A

@@ -5,7 +5,7 @@ to vary (lists, ranges on a grid, or a Latin-hypercube or Sobol sample with a se
 metrics to collect and optional constraints. Every point is the base scenario with the point's
 values applied, run on Dask distributed — a `LocalCluster` of single-threaded process workers by
 default, or an existing cluster (`--scheduler tcp://host:port`) — one point per task, or
-isolated points in chunks of a few per task (chunk_size: a task's own cost is half a short
+isolated points in chunks of a few per task (chunk_sizes: a task's own cost is half a short
 point's).
 
 Results go to `DIR/results.csv`, one row per point, appended and flushed as each task
@@ -956,11 +956,12 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
             n_workers = len(client.scheduler_info().get("workers", {}))
             marks = {} if marks is None else marks
             marks["ready"], marks["ready_cpu"] = time.perf_counter(), time.process_time()
-            size = chunk_size(
+            sizes = chunk_sizes(
                 len(todo), max(n_workers, 1), isolation if backend == "fmu" else "none"
             )
             futures = {}
-            for k in range(0, len(todo), size):
+            starts = itertools.accumulate(sizes, initial=0)
+            for k, size in zip(starts, sizes, strict=False):
                 chunk = todo[k : k + size]
                 ids = [point_id(values) for _, values in chunk]
                 key = f"camt-point-{ids[0]}" if size == 1 else f"camt-points-{'-'.join(ids)}"
@@ -994,23 +995,39 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
     return n_workers, failed
 
 
-#: the most points one Dask task runs (isolated points only, see chunk_size)
+#: the most points one Dask task runs (isolated points only, see chunk_sizes)
 MAX_CHUNK = 8
 
 
-def chunk_size(n_points: int, n_workers: int, isolation: str) -> int:
-    """Points per Dask task. A task costs the scheduler, the client and the worker ~25-60 ms
-    of CPU (measured, make bench-sweep), half a short point: isolated points (a point cannot
-    take its worker down) go in chunks of up to MAX_CHUNK, keeping ≥ 4 tasks per worker for
-    the balance at the end. In-process points go one per task: a crash kills the worker, and
-    Dask's retry of the task would re-run — and report lost — every point in it."""
+def chunk_sizes(n_points: int, n_workers: int, isolation: str) -> list[int]:
+    """Points per Dask task, in submission order (they sum to n_points). A task costs the
+    scheduler, the client and the worker ~15-60 ms of CPU (measured, make bench-sweep), a
+    good part of a point: isolated points (a point cannot take its worker down) go in
+    chunks, each of up to MAX_CHUNK and at most 1/(2 n_workers) of the points still left,
+    so that the chunks shrink to single points towards the end (guided self-scheduling: a
+    worker that runs out of work waits for at most about one point of another's, instead
+    of up to a whole chunk — with 2 workers and chunks of 8, up to 8 % of a 96-point
+    sweep). In-process points go one per task: a crash kills the worker, and Dask's retry
+    of the task would re-run — and report lost — every point in it."""
     if isolation == "none":
-        return 1
-    return max(1, min(MAX_CHUNK, n_points // (4 * n_workers)))
+        return [1] * n_points
+    sizes = []
+    left = n_points
+    while left > 0:
+        size = max(1, min(MAX_CHUNK, left // (2 * n_workers)))
+        sizes.append(size)
+        left -= size
+    return sizes
+
+
+def chunk_size(n_points: int, n_workers: int, isolation: str) -> int:
+    """The first (largest) of chunk_sizes: points per Dask task at the start of a sweep."""
+    sizes = chunk_sizes(n_points, n_workers, isolation)
+    return sizes[0] if sizes else 1
 
 
 def run_points(base: Scenario, points: list[dict], *args) -> list[dict]:
-    """run_point for each of `points` in turn (one Dask task: see chunk_size)."""
+    """run_point for each of `points` in turn (one Dask task: see chunk_sizes)."""
     return [run_point(base, values, *args) for values in points]
 
 
