@@ -23,7 +23,16 @@ throughput with 1 and 2 Dask workers, FMUs in-process vs isolated.
    2 workers ≥ 1.8× 1 worker, isolated ≥ 0.9× in-process (from the per-configuration
    medians).
 
-The figures land in bench/sweep_results.json. About 5-8 minutes; kept out of `make bench`.
+   Per run also the workers' CPU (with their warm children) per point from the cluster up to
+   the last row (SweepOutcome.workers_cpu_s: their start excluded), against the same points'
+   CPU one after another in this process without Dask (in-process, and warm-isolated with
+   the child's CPU; interleaved point by point): the difference is what Dask and the
+   machine's contention add to a point.
+3. An idle 2-worker LocalCluster for IDLE_S seconds: the CPU [ms/s] of the parent (client,
+   scheduler, nannies) and of each worker, with the sweep's DASK_CONFIG and with Dask's
+   defaults for the settings it changes.
+
+The figures land in bench/sweep_results.json. About 6-9 minutes; kept out of `make bench`.
 """
 
 from __future__ import annotations
@@ -70,6 +79,7 @@ own = cpu(resource.RUSAGE_SELF) + cpu(resource.RUSAGE_CHILDREN)
 other = (b1 - b0) / os.sysconf("SC_CLK_TCK") - own
 print(json.dumps({"ran": o.ran, "failed": o.failed, "wall_s": o.wall_s, "workers": o.workers,
                   "startup_s": o.startup_s, "last_s": o.last_s, "points_cpu_s": o.points_cpu_s,
+                  "workers_points_cpu_s": o.workers_cpu_s, "tasks": o.tasks,
                   "parent_cpu_s": cpu(resource.RUSAGE_SELF),
                   "workers_cpu_s": cpu(resource.RUSAGE_CHILDREN),
                   "other_cores": max(other, 0.0) / (t1 - t0)}))
@@ -205,7 +215,78 @@ def whole_sweep(path: Path, workers: int, isolation: str, out: Path) -> dict:
     r["parent_points_cpu_ms_per_point"] = 1e3 * r["points_cpu_s"] / r["ran"]
     r["parent_cpu_ms_per_point"] = 1e3 * r["parent_cpu_s"] / r["ran"]
     r["workers_cpu_ms_per_point"] = 1e3 * r["workers_cpu_s"] / r["ran"]
+    r["workers_points_cpu_ms_per_point"] = 1e3 * r["workers_points_cpu_s"] / r["ran"]
     return r
+
+
+_IDLE_RUN = """
+import json, logging, sys, time
+import dask, psutil
+from distributed import Client, LocalCluster
+from camt.orchestration.studies.sweep import DASK_CONFIG
+
+def cpu(p):
+    t = p.cpu_times()
+    return t.user + t.system
+
+if __name__ == "__main__":
+    config = DASK_CONFIG if sys.argv[1] == "sweep" else {
+        k: v for k, v in DASK_CONFIG.items() if "tick" not in k and "system-monitor" not in k}
+    with dask.config.set(config):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+        client = Client(cluster)
+        time.sleep(3.0)  # the workers settled
+        me = psutil.Process()
+        workers = [p for p in me.children() if "resource_tracker" not in " ".join(p.cmdline())]
+        t0, p0, w0 = time.monotonic(), cpu(me), [cpu(w) for w in workers]
+        time.sleep(float(sys.argv[2]))
+        dt = time.monotonic() - t0
+        print(json.dumps({"parent_ms_per_s": 1e3 * (cpu(me) - p0) / dt,
+                          "workers_ms_per_s": [1e3 * (cpu(w) - c) / dt
+                                               for w, c in zip(workers, w0)]}))
+        client.close()
+        cluster.close()
+"""
+IDLE_S = 10.0  # how long the idle cluster is watched [s]
+
+
+def idle_cluster() -> dict:
+    """CPU [ms/s] an idle 2-worker LocalCluster takes, in the parent (client, scheduler,
+    nannies) and in each worker: with the sweep's DASK_CONFIG and with Dask's defaults for
+    the settings it changes (the event-loop tick, the system monitor)."""
+    figures = {}
+    for kind in ("defaults", "sweep"):
+        proc = subprocess.run([sys.executable, "-c", _IDLE_RUN, kind, str(IDLE_S)], check=True,
+                              capture_output=True, text=True, cwd=ROOT)  # fmt: skip
+        figures[kind] = json.loads(proc.stdout.strip().splitlines()[-1])
+    return figures
+
+
+def points_alone(path: Path) -> dict:
+    """CPU [s] of each of the whole sweeps' points run one after another in this process, no
+    Dask — in-process and in a warm child, interleaved point by point: what a point costs
+    by itself, against which the sweeps' CPU per point shows Dask's and isolation's part.
+    Warm: this process and its children (sweep.worker_cpu_s, as in a worker)."""
+    from camt.orchestration.safety.isolation import close_warm_children
+    from camt.orchestration.studies.sweep import load_sweep, run_point, worker_cpu_s
+
+    sweep = load_sweep(path)
+    cpu: dict[str, list[float]] = {"none": [], "warm": []}
+    for kind in cpu:  # warm-up: the helper compiled, the FMUs extracted, the child started
+        run_point(sweep.base, sweep.points[0], "fmu", sweep.timeout, sweep.shift, sweep.metrics,
+                  isolation=kind)  # fmt: skip
+    for k, values in enumerate(sweep.points):
+        for kind in ("none", "warm") if k % 2 == 0 else ("warm", "none"):
+            c0 = worker_cpu_s()
+            row = run_point(sweep.base, values, "fmu", sweep.timeout, sweep.shift, sweep.metrics,
+                            isolation=kind)  # fmt: skip
+            cpu[kind].append(worker_cpu_s() - c0)
+            if row["status"] != "ok":
+                raise RuntimeError(f"bench point failed ({kind}): {row['error']}")
+    close_warm_children()
+    return {kind: {"mean_ms": 1e3 * statistics.mean(c), "median_ms": 1e3 * statistics.median(c),
+                   "n": len(c)} for kind, c in cpu.items()}  # fmt: skip
 
 
 def _loadavg() -> str:
@@ -229,9 +310,24 @@ def main() -> None:
         parts = ", ".join(f"{k} {v * 1e3:.1f}" for k, v in p["parts_s"][kind].items())
         print(f"  {label} point by parts [ms]: {parts}", flush=True)
 
+    idle = idle_cluster()
+    figures["idle_cluster_cpu_ms_per_s"] = idle
+    for kind, label in (("defaults", "Dask's defaults"), ("sweep", "sweep.DASK_CONFIG")):
+        w = ", ".join(f"{x:.0f}" for x in idle[kind]["workers_ms_per_s"])
+        print(f"idle 2-worker LocalCluster, {label}: parent {idle[kind]['parent_ms_per_s']:.0f} "
+              f"ms/s of CPU, workers {w} ms/s", flush=True)  # fmt: skip
+
     runs: dict[str, list[dict]] = {f"{i}{w}": [] for i, w in CONFIGS}
     with tempfile.TemporaryDirectory() as tmp:
         path = _lhs_sweep(Path(tmp))
+        alone = points_alone(path)
+        figures["points_alone_cpu"] = alone
+        print(f"the sweeps' {alone['none']['n']} points one after another, no Dask, CPU per "
+              f"point mean / median: in-process {alone['none']['mean_ms']:.0f} / "
+              f"{alone['none']['median_ms']:.0f} ms, warm-isolated (parent and child) "
+              f"{alone['warm']['mean_ms']:.0f} / {alone['warm']['median_ms']:.0f} ms "
+              f"({100 * (alone['warm']['mean_ms'] / alone['none']['mean_ms'] - 1):+.1f} %)",
+              flush=True)  # fmt: skip
         for rnd in range(SWEEP_REPEATS):
             order = CONFIGS if rnd % 2 == 0 else tuple(reversed(CONFIGS))
             for isolation, workers in order:
@@ -242,11 +338,13 @@ def main() -> None:
                 print(f"sweep round {rnd + 1}, {workers} worker(s), {label}: "
                       f"{r['per_minute_steady']:.0f} points/min after start-up "
                       f"({r['per_minute_total']:.0f} with its {r['startup_s']:.1f} s), "
-                      f"{r['ran']} points, {r['failed']} failed; CPU per point: parent "
-                      f"{r['parent_points_cpu_ms_per_point']:.0f} ms while the points ran "
-                      f"({r['parent_cpu_ms_per_point']:.0f} over the whole run), workers and "
-                      f"children {r['workers_cpu_ms_per_point']:.0f} ms (whole run, their "
-                      f"start included); other work meanwhile "
+                      f"{r['ran']} points in {r['tasks']} tasks, {r['failed']} failed; CPU "
+                      f"per point while the points ran: parent "
+                      f"{r['parent_points_cpu_ms_per_point']:.0f} ms, workers and children "
+                      f"{r['workers_points_cpu_ms_per_point']:.0f} ms (point alone "
+                      f"{alone[isolation]['mean_ms']:.0f}); over the whole run, starts "
+                      f"included: parent {r['parent_cpu_ms_per_point']:.0f}, workers "
+                      f"{r['workers_cpu_ms_per_point']:.0f}; other work meanwhile "
                       f"{r['other_cores']:.2f} cores", flush=True)  # fmt: skip
     figures["sweeps"] = runs
     med = {k: statistics.median(r["per_minute_steady"] for r in v) for k, v in runs.items()}

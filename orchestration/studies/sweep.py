@@ -800,6 +800,11 @@ class SweepOutcome:
     #: CPU time of this process (the client; with a LocalCluster, the scheduler too) from
     #: the cluster up to the last row: what the sweep's own bookkeeping costs the points
     points_cpu_s: float = 0.0
+    #: CPU time of the workers with their children (warm children) over the same span
+    #: (worker_cpu_s of each, summed; 0 when a worker could not be asked)
+    workers_cpu_s: float = 0.0
+    #: Dask tasks the points went in (chunk_sizes)
+    tasks: int = 0
 
     @property
     def points_per_s(self) -> float:
@@ -893,7 +898,8 @@ def run_sweep(
     t0 = time.perf_counter()
     n_workers = 0
     # perf_counter (and process_time) when the cluster was up, when the last row was written
-    marks = {"ready": t0, "last": t0, "ready_cpu": 0.0, "last_cpu": 0.0}
+    marks = {"ready": t0, "last": t0, "ready_cpu": 0.0, "last_cpu": 0.0, "workers_cpu": 0.0,
+             "tasks": 0}  # fmt: skip
     try:
         if todo:
             n_workers, failed = _run_on_dask(
@@ -906,7 +912,8 @@ def run_sweep(
     write_report(sweep, out)
     return SweepOutcome(out, len(sweep.points), len(done), len(todo), failed, wall, n_workers,
                         marks["ready"] - t0, marks["last"] - t0,
-                        marks["last_cpu"] - marks["ready_cpu"])  # fmt: skip
+                        marks["last_cpu"] - marks["ready_cpu"], marks["workers_cpu"],
+                        marks["tasks"])  # fmt: skip
 
 
 #: Dask settings of a sweep's client and LocalCluster (a LocalCluster's nannies pass them on
@@ -955,6 +962,7 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
                 client.register_plugin(FmuFilesPlugin(files, isolation))
             n_workers = len(client.scheduler_info().get("workers", {}))
             marks = {} if marks is None else marks
+            workers_cpu = _workers_cpu_s(client)
             marks["ready"], marks["ready_cpu"] = time.perf_counter(), time.process_time()
             sizes = chunk_sizes(
                 len(todo), max(n_workers, 1), isolation if backend == "fmu" else "none"
@@ -971,6 +979,7 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
                     retries=0,
                 )  # fmt: skip
                 futures[fut] = chunk
+            marks["tasks"] = len(futures)
             failed = 0
             for fut in as_completed(futures):
                 chunk = futures[fut]
@@ -988,11 +997,45 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
                 results.append_all(rows)
                 fut.release()
                 marks["last"], marks["last_cpu"] = time.perf_counter(), time.process_time()
+            marks["workers_cpu"] = _cpu_since(workers_cpu, _workers_cpu_s(client))
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
     return n_workers, failed
+
+
+def worker_cpu_s() -> float:
+    """CPU time [s] of this process, its live children (a worker's warm child) and its
+    children that ended (replaced warm children): what a worker spent, run on it."""
+    import resource
+
+    import psutil
+
+    total = 0.0
+    for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN):
+        usage = resource.getrusage(who)
+        total += usage.ru_utime + usage.ru_stime
+    for child in psutil.Process().children(recursive=True):
+        try:
+            times = child.cpu_times()
+        except psutil.Error:  # ended meanwhile (then in RUSAGE_CHILDREN once reaped)
+            continue
+        total += times.user + times.system
+    return total
+
+
+def _workers_cpu_s(client) -> dict[str, float]:
+    """worker_cpu_s of every worker, by address (empty when they cannot be asked)."""
+    try:
+        return client.run(worker_cpu_s)
+    except Exception:  # a worker that is gone, a cluster that forbids run: no figure
+        return {}
+
+
+def _cpu_since(before: dict[str, float], after: dict[str, float]) -> float:
+    """CPU [s] the workers present at both moments spent in between."""
+    return sum(after[w] - before[w] for w in after.keys() & before.keys())
 
 
 #: the most points one Dask task runs (isolated points only, see chunk_sizes)
