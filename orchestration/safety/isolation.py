@@ -880,7 +880,7 @@ def _run_job(job: Path, spec: dict) -> np.memmap | None:
         beat_map = mmap.mmap(f.fileno(), Heartbeat.SIZE)
     slaves.HEARTBEAT = Heartbeat(beat_map)
     slaves.LOG_SINK = _LogFile(job)
-    rows = np.memmap(spec["trace"], dtype=np.float64, mode="r+", shape=spec["shape"])
+    rows = _mapped_rows(spec["trace"], tuple(spec["shape"]))
     baseline = job / "vm_baseline"
     baseline.write_text(str(_vm_peak_kb(os.getpid())))
 
@@ -917,6 +917,23 @@ def _run_job(job: Path, spec: dict) -> np.memmap | None:
     faulthandler.disable()
     stack_file.close()
     return rows if payload.get("trace_reset") else None
+
+
+_ROWS: dict[tuple[str, tuple], np.memmap] = {}  # the last job's rows, mapped (_mapped_rows)
+
+
+def _mapped_rows(trace: str, shape: tuple) -> np.memmap:
+    """The job's rows, mapped. A warm child keeps the mapping from job to job while the file
+    and the shape stay the same: a fresh mapping of its ~5 MB faults on every page the run
+    writes, where an in-process run writes into memory malloc recycles. perf stat on a warm
+    child over 16 points of the example sweep: 15 588 page faults and 3.31 s of CPU with a
+    mapping per job, 119 and 2.43 s with this (one measurement each, load ~1)."""
+    key = (trace, shape)
+    rows = _ROWS.get(key)
+    if rows is None:
+        _ROWS.clear()
+        rows = _ROWS[key] = np.memmap(trace, dtype=np.float64, mode="r+", shape=shape)
+    return rows
 
 
 def _picklable(value):

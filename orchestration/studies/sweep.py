@@ -4,9 +4,8 @@ A sweep file (schema in scenarios/README.md, "Sweeps") names a base scenario, th
 to vary (lists, ranges on a grid, or a Latin-hypercube or Sobol sample with a seed), the shift
 metrics to collect and optional constraints. Every point is the base scenario with the point's
 values applied, run on Dask distributed — a `LocalCluster` of single-threaded process workers by
-default, or an existing cluster (`--scheduler tcp://host:port`) — one point per task, or
-isolated points in chunks of a few per task (chunk_sizes: a task's own cost is half a short
-point's).
+default, or an existing cluster (`--scheduler tcp://host:port`) — in chunks of a few points
+per task that shrink to one towards the end (chunk_sizes: a task costs a tenth of a point).
 
 Results go to `DIR/results.csv`, one row per point, appended and flushed as each task
 finishes, so that an interrupted sweep keeps what finished and `--resume` skips it (points
@@ -924,6 +923,11 @@ def run_sweep(
 DASK_CONFIG = {
     # a point whose worker died runs once more elsewhere, then it is a failed row
     "distributed.scheduler.allowed-failures": 1,
+    # one task on a worker at a time (the default, 1.1, gives a 1-thread worker a second one
+    # to queue): a worker that dies then takes only the task that killed it towards its
+    # allowed failures, not an innocent queued one too; with chunks, the worker's wait for
+    # its next task is a round trip per chunk
+    "distributed.scheduler.worker-saturation": 1.0,
     # the workers' statistical profiler samples every thread every 10 ms: ~15 ms of a
     # worker's CPU per point, for a dashboard a LocalCluster does not even serve
     "distributed.worker.profile.enabled": False,
@@ -962,32 +966,30 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
                 client.register_plugin(FmuFilesPlugin(files, isolation))
             n_workers = len(client.scheduler_info().get("workers", {}))
             marks = {} if marks is None else marks
+            marks["tasks"] = 0
             workers_cpu = _workers_cpu_s(client)
             marks["ready"], marks["ready_cpu"] = time.perf_counter(), time.process_time()
-            sizes = chunk_sizes(
-                len(todo), max(n_workers, 1), isolation if backend == "fmu" else "none"
-            )
-            futures = {}
+            sizes = chunk_sizes(len(todo), max(n_workers, 1))
+            args = (sweep, backend, timeout, fmu_sha, isolation)
             starts = itertools.accumulate(sizes, initial=0)
-            for k, size in zip(starts, sizes, strict=False):
-                chunk = todo[k : k + size]
-                ids = [point_id(values) for _, values in chunk]
-                key = f"camt-point-{ids[0]}" if size == 1 else f"camt-points-{'-'.join(ids)}"
-                fut = client.submit(
-                    run_points, sweep.base, [values for _, values in chunk], backend, timeout,
-                    sweep.shift, sweep.metrics, fmu_sha, isolation, key=key, pure=False,
-                    retries=0,
-                )  # fmt: skip
-                futures[fut] = chunk
-            marks["tasks"] = len(futures)
+            chunks = [todo[k : k + size] for k, size in zip(starts, sizes, strict=False)]
+            futures = {_submit(client, chunk, *args): chunk for chunk in chunks}
+            pending = as_completed(futures)
             failed = 0
-            for fut in as_completed(futures):
-                chunk = futures[fut]
+            for fut in pending:
+                chunk = futures.pop(fut)
                 try:
                     rows = fut.result()
                 except Exception as exc:  # the worker died under the point (KilledWorker), ...
-                    rows = [{"status": "failed", "error": f"worker lost: {_one_line(exc)}"}
-                            for _ in chunk]  # fmt: skip
+                    if len(chunk) > 1:  # which point was it? each once more, on its own
+                        fut.release()
+                        for item in chunk:
+                            single = _submit(client, [item], *args)
+                            futures[single] = [item]
+                            pending.add(single)
+                        marks["tasks"] += len(chunk)
+                        continue
+                    rows = [{"status": "failed", "error": f"worker lost: {_one_line(exc)}"}]
                 for (i, values), row in zip(chunk, rows, strict=True):
                     row.update(id=point_id(values), point=i, **values)
                     judge(sweep, row)
@@ -997,12 +999,25 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
                 results.append_all(rows)
                 fut.release()
                 marks["last"], marks["last_cpu"] = time.perf_counter(), time.process_time()
+            marks["tasks"] += len(chunks)
             marks["workers_cpu"] = _cpu_since(workers_cpu, _workers_cpu_s(client))
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
     return n_workers, failed
+
+
+def _submit(client, chunk: list[tuple[int, dict]], sweep: Sweep, backend: str, timeout: float,
+            fmu_sha: dict[str, str], isolation: str):  # fmt: skip
+    """One Dask task: run_points over the chunk's points (key: camt-point-ID for one point,
+    camt-points-ID-ID-... for more; the scheduler retries it once when its worker dies)."""
+    ids = [point_id(values) for _, values in chunk]
+    key = f"camt-point-{ids[0]}" if len(ids) == 1 else f"camt-points-{'-'.join(ids)}"
+    return client.submit(
+        run_points, sweep.base, [values for _, values in chunk], backend, timeout, sweep.shift,
+        sweep.metrics, fmu_sha, isolation, key=key, pure=False, retries=0,
+    )  # fmt: skip
 
 
 def worker_cpu_s() -> float:
@@ -1038,22 +1053,24 @@ def _cpu_since(before: dict[str, float], after: dict[str, float]) -> float:
     return sum(after[w] - before[w] for w in after.keys() & before.keys())
 
 
-#: the most points one Dask task runs (isolated points only, see chunk_sizes)
+#: the most points one Dask task runs (see chunk_sizes)
 MAX_CHUNK = 8
 
 
-def chunk_sizes(n_points: int, n_workers: int, isolation: str) -> list[int]:
+def chunk_sizes(n_points: int, n_workers: int) -> list[int]:
     """Points per Dask task, in submission order (they sum to n_points). A task costs the
-    scheduler, the client and the worker ~15-60 ms of CPU (measured, make bench-sweep), a
-    good part of a point: isolated points (a point cannot take its worker down) go in
-    chunks, each of up to MAX_CHUNK and at most 1/(2 n_workers) of the points still left,
-    so that the chunks shrink to single points towards the end (guided self-scheduling: a
-    worker that runs out of work waits for at most about one point of another's, instead
-    of up to a whole chunk — with 2 workers and chunks of 8, up to 8 % of a 96-point
-    sweep). In-process points go one per task: a crash kills the worker, and Dask's retry
-    of the task would re-run — and report lost — every point in it."""
-    if isolation == "none":
-        return [1] * n_points
+    scheduler and the client ~12 ms of CPU and the worker ~8 ms (measured on 2 cores with
+    the sweep's DASK_CONFIG), a tenth of a point: points go in chunks, each of up to
+    MAX_CHUNK and at most 1/(2 n_workers) of the points still left, so that the chunks
+    shrink to single points towards the end (guided self-scheduling: a worker that runs out
+    of work waits for at most about one point of another's, instead of up to a whole chunk
+    — with 2 workers and chunks of 8, up to 8 % of a 96-point sweep).
+
+    In-process points (isolation "none") too: their crash kills the worker, and the
+    scheduler's retry of the chunk elsewhere kills that one too, but _run_on_dask then runs
+    each of the chunk's points once more on its own, so that only the point that crashed
+    is reported lost (at the price of two more worker restarts per such point) — the same
+    rows as one point per task."""
     sizes = []
     left = n_points
     while left > 0:
@@ -1063,9 +1080,9 @@ def chunk_sizes(n_points: int, n_workers: int, isolation: str) -> list[int]:
     return sizes
 
 
-def chunk_size(n_points: int, n_workers: int, isolation: str) -> int:
+def chunk_size(n_points: int, n_workers: int) -> int:
     """The first (largest) of chunk_sizes: points per Dask task at the start of a sweep."""
-    sizes = chunk_sizes(n_points, n_workers, isolation)
+    sizes = chunk_sizes(n_points, n_workers)
     return sizes[0] if sizes else 1
 
 

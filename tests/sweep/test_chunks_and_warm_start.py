@@ -26,7 +26,7 @@ METRICS = ("duration", "peak_jerk")
 @pytest.mark.parametrize("n_points", [0, 1, 3, 4, 17, 48, 96, 1000])
 @pytest.mark.parametrize("n_workers", [1, 2, 5])
 def test_isolated_chunks_cover_every_point_and_shrink_to_single_points(n_points, n_workers):
-    sizes = chunk_sizes(n_points, n_workers, "warm")
+    sizes = chunk_sizes(n_points, n_workers)
     assert sum(sizes) == n_points
     assert all(1 <= s <= MAX_CHUNK for s in sizes)
     assert sizes == sorted(sizes, reverse=True)  # the largest first, the smallest last
@@ -36,12 +36,11 @@ def test_isolated_chunks_cover_every_point_and_shrink_to_single_points(n_points,
         left -= s
     if n_points >= 2 * n_workers:  # the last tasks are single points
         assert sizes[-n_workers:] == [1] * n_workers
-    assert chunk_size(n_points, n_workers, "warm") == (sizes[0] if sizes else 1)
+    assert chunk_size(n_points, n_workers) == (sizes[0] if sizes else 1)
 
 
-def test_in_process_points_go_one_per_task():
-    assert chunk_sizes(96, 2, "none") == [1] * 96
-    assert chunk_sizes(4, 2, "warm") == [1] * 4  # test_cluster reads camt-point-ID keys
+def test_a_small_sweep_goes_one_point_per_task():
+    assert chunk_sizes(4, 2) == [1] * 4  # test_cluster reads camt-point-ID keys
 
 
 def test_a_warm_child_says_when_it_is_ready_and_records_into_a_memfd(tmp_path, monkeypatch):
@@ -74,3 +73,87 @@ def test_a_warm_child_says_when_it_is_ready_and_records_into_a_memfd(tmp_path, m
     finally:
         isolation.close_warm_children()
     assert not [p for p in Path(tmp_path).iterdir() if p.name.startswith("camt-")]
+
+
+def test_a_sweep_reports_its_workers_cpu_and_tasks(tmp_path):
+    """SweepOutcome: the workers' CPU over the points (with their children) and the tasks."""
+    from camt.orchestration.studies.sweep import load_sweep, run_sweep, worker_cpu_s
+
+    (tmp_path / "base.yaml").write_text(BASE)
+    (tmp_path / "sweep.yaml").write_text(
+        "name: cpu_sweep\nbase: base.yaml\nparameters:\n  controller.t_release: [0.03, 0.05]\n"
+    )
+    outcome = run_sweep(load_sweep(tmp_path / "sweep.yaml"), tmp_path / "out",
+                        backend="monolithic", workers=2)  # fmt: skip
+    assert (outcome.ran, outcome.failed, outcome.tasks) == (2, 0, 2)
+    assert 0.0 < outcome.workers_cpu_s < 60.0
+    assert worker_cpu_s() > 0.0
+
+
+CRASHING = '''
+
+import ctypes as _ctypes
+
+
+class CrashingController(ShiftController):
+    """The project's controller, but with t_release = 0.0666 s it segfaults at t = 0.03 s."""
+
+    def _step(self, t, h):
+        if abs(self.t_release - 0.0666) < 1e-12 and t >= 0.03:
+            _ctypes.string_at(0)
+        super()._step(t, h)
+'''
+
+BUILD = """
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from camt.fmus.build import FmuSpec, build
+
+@dataclass(frozen=True)
+class Spec(FmuSpec):
+    source: str = ""
+
+    @property
+    def adapter(self):
+        return Path(self.source)
+
+spec = Spec("CrashingController", "crashing_controller", "controller", "ports", source=sys.argv[1])
+print(build(spec, Path(sys.argv[2])))
+"""
+
+
+@pytest.mark.integration
+def test_a_point_that_crashes_its_worker_in_a_chunk_is_the_only_one_lost(tmp_path):
+    """In-process points go in chunks too: the point whose FMU kills the worker takes its
+    chunk down (twice: the scheduler's retry), then the chunk's points run one by one, so
+    that exactly that point is a "worker lost" row and the others are ok."""
+    import subprocess
+    import sys
+
+    from camt.orchestration.studies.sweep import load_sweep, point_id, run_sweep
+    from camt.orchestration.studies.sweep_results import read_results
+
+    repo = Path(__file__).resolve().parents[2]
+    source = tmp_path / "crashing_controller.py"
+    source.write_text((repo / "fmus" / "shift_controller.py").read_text() + CRASHING)
+    subprocess.run([sys.executable, "-c", BUILD, str(source), str(tmp_path / "build")],
+                   check=True, capture_output=True, cwd=tmp_path)  # fmt: skip
+    fmu = tmp_path / "build" / "CrashingController.fmu"
+    (tmp_path / "base.yaml").write_text(
+        BASE.replace("controller: {", f"controller: {{fmu: {fmu}, ")
+    )
+    (tmp_path / "sweep.yaml").write_text(
+        "name: crash_sweep\nbase: base.yaml\nparameters:\n"
+        "  controller.t_release: [0.03, 0.0666, 0.05, 0.04, 0.06, 0.07]\n"
+        "metrics: [duration]\ntimeout: 60.0\n"
+    )
+    sweep = load_sweep(tmp_path / "sweep.yaml")
+    assert chunk_sizes(6, 1)[0] == 3  # the crashing point is in the first chunk of three
+    outcome = run_sweep(sweep, tmp_path / "out", backend="fmu", workers=1, isolation="none")
+    rows = {r["id"]: r for r in read_results(tmp_path / "out" / "results.csv")[1]}
+    assert (outcome.ran, outcome.failed) == (6, 1) and len(rows) == 6
+    crashed = point_id({"controller.t_release": 0.0666})
+    assert rows[crashed]["status"] == "failed" and "worker lost" in rows[crashed]["error"]
+    assert all(r["status"] == "ok" for i, r in rows.items() if i != crashed), rows
+    assert outcome.tasks == 4 + 3  # the chunks, then the lost chunk's points one by one
