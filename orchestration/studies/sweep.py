@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import hashlib
 import itertools
 import json
@@ -31,9 +32,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from distributed.diagnostics.plugin import WorkerPlugin
-from scipy.stats import qmc
 
+# not imported here: distributed (~0.6 s of CPU) and scipy.stats (~1.5 s), which a warm
+# child, importing this module for point_figures, never needs (FmuFilesPlugin, unit_sample)
 from camt.orchestration.scenario.language import (
     Scenario,
     ScenarioError,
@@ -404,6 +405,8 @@ def unit_sample(method: str, n: int, d: int, seed: int) -> np.ndarray:
       points fill the cube more evenly than a random or Latin-hypercube sample of that size
       (low discrepancy), so n must be a power of 2 (checked when the file is read).
     """
+    from scipy.stats import qmc
+
     rng = np.random.default_rng(seed)
     if method == "lhs":
         return qmc.LatinHypercube(d=d, rng=rng).random(n)
@@ -815,9 +818,10 @@ class SweepOutcome:
 WARM_START_WAIT_S = 30.0
 
 
-class FmuFilesPlugin(WorkerPlugin):
-    """Dask worker plugin: delivers the FMU files to every worker once (local directory,
-    keyed by SHA-256), so that a worker on another machine needs no shared file system."""
+class FmuFiles:
+    """What the Dask worker plugin FmuFilesPlugin does: delivers the FMU files to every
+    worker once (local directory, keyed by SHA-256), so that a worker on another machine
+    needs no shared file system, and gets the worker ready for its first point."""
 
     name = "camt-fmus"
 
@@ -846,6 +850,25 @@ class FmuFilesPlugin(WorkerPlugin):
             # a point's imports
             from camt.orchestration.metrics import shift  # noqa: F401
             from camt.orchestration.running import runner  # noqa: F401
+
+
+@functools.cache
+def _plugin_class() -> type:
+    """FmuFilesPlugin: FmuFiles as a distributed WorkerPlugin (register_plugin takes only
+    its subclasses), made on first use so that importing this module imports no distributed.
+    Named as a module attribute (PEP 562 __getattr__ below), so that it pickles by name."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    cls = type("FmuFilesPlugin", (FmuFiles, WorkerPlugin), {"__module__": __name__})
+    cls.__doc__ = FmuFiles.__doc__
+    globals()["FmuFilesPlugin"] = cls
+    return cls
+
+
+def __getattr__(name: str):
+    if name == "FmuFilesPlugin":
+        return _plugin_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _fmu_payload(sweep: Sweep) -> tuple[dict[str, str], dict[str, tuple[str, bytes]]]:
@@ -963,7 +986,7 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
             client = Client(scheduler)
         try:
             if files:
-                client.register_plugin(FmuFilesPlugin(files, isolation))
+                client.register_plugin(_plugin_class()(files, isolation))
             n_workers = len(client.scheduler_info().get("workers", {}))
             marks = {} if marks is None else marks
             marks["tasks"] = 0
