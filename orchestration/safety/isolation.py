@@ -45,9 +45,10 @@ column after reporting the point done, while the parent takes the row. It is rep
 after any point that failed (a crash, a hang, a memory blow-up, or any error the child
 survived), after a point with a Python-written FMU (which runs inside the child's
 interpreter and may leave state behind), when its resident memory passes half its limit,
-and after WARM_MAX_POINTS points. What
-isolation then costs the parent is ~1.3 ms a point (its job files, the result); the
-hand-over and the child's recording into the file-mapped rows come on top (make bench-sweep).
+and after WARM_MAX_POINTS points. Its rows are a memfd, mapped once for the child's life
+(_shared_rows, _mapped_rows): a mapping per job cost ~1000 page faults a point. What
+isolation then costs the parent is ~1 ms a point (its job files, the result), the child a
+few ms more than the same point in-process (make bench-sweep: the points' CPU alone).
 
 A parent that is itself SIGKILLed leaves its job folder (camt-isolated-*) and its warm
 child's folder (camt-warm-*) in the temporary folder; its children are killed regardless.
