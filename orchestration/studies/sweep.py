@@ -4,9 +4,8 @@ A sweep file (schema in scenarios/README.md, "Sweeps") names a base scenario, th
 to vary (lists, ranges on a grid, or a Latin-hypercube or Sobol sample with a seed), the shift
 metrics to collect and optional constraints. Every point is the base scenario with the point's
 values applied, run on Dask distributed — a `LocalCluster` of single-threaded process workers by
-default, or an existing cluster (`--scheduler tcp://host:port`) — one point per task, or
-isolated points in chunks of a few per task (chunk_size: a task's own cost is half a short
-point's).
+default, or an existing cluster (`--scheduler tcp://host:port`) — in chunks of a few points
+per task that shrink to one towards the end (chunk_sizes: a task costs a tenth of a point).
 
 Results go to `DIR/results.csv`, one row per point, appended and flushed as each task
 finishes, so that an interrupted sweep keeps what finished and `--resume` skips it (points
@@ -20,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import hashlib
 import itertools
 import json
@@ -32,9 +32,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from distributed.diagnostics.plugin import WorkerPlugin
-from scipy.stats import qmc
 
+# not imported here: distributed (~0.6 s of CPU) and scipy.stats (~1.5 s), which a warm
+# child, importing this module for point_figures, never needs (FmuFilesPlugin, unit_sample)
 from camt.orchestration.scenario.language import (
     Scenario,
     ScenarioError,
@@ -405,6 +405,8 @@ def unit_sample(method: str, n: int, d: int, seed: int) -> np.ndarray:
       points fill the cube more evenly than a random or Latin-hypercube sample of that size
       (low discrepancy), so n must be a power of 2 (checked when the file is read).
     """
+    from scipy.stats import qmc
+
     rng = np.random.default_rng(seed)
     if method == "lhs":
         return qmc.LatinHypercube(d=d, rng=rng).random(n)
@@ -800,15 +802,26 @@ class SweepOutcome:
     #: CPU time of this process (the client; with a LocalCluster, the scheduler too) from
     #: the cluster up to the last row: what the sweep's own bookkeeping costs the points
     points_cpu_s: float = 0.0
+    #: CPU time of the workers with their children (warm children) over the same span
+    #: (worker_cpu_s of each, summed; 0 when a worker could not be asked)
+    workers_cpu_s: float = 0.0
+    #: Dask tasks the points went in (chunk_sizes)
+    tasks: int = 0
 
     @property
     def points_per_s(self) -> float:
         return self.ran / self.wall_s if self.wall_s > 0 else 0.0
 
 
-class FmuFilesPlugin(WorkerPlugin):
-    """Dask worker plugin: delivers the FMU files to every worker once (local directory,
-    keyed by SHA-256), so that a worker on another machine needs no shared file system."""
+#: the longest a worker's plugin waits for its warm child's imports [s] (~1 s; a slow
+#: machine's points then wait for the child themselves)
+WARM_START_WAIT_S = 30.0
+
+
+class FmuFiles:
+    """What the Dask worker plugin FmuFilesPlugin does: delivers the FMU files to every
+    worker once (local directory, keyed by SHA-256), so that a worker on another machine
+    needs no shared file system, and gets the worker ready for its first point."""
 
     name = "camt-fmus"
 
@@ -830,11 +843,32 @@ class FmuFilesPlugin(WorkerPlugin):
         if self.isolation == "warm":
             from camt.orchestration.safety.isolation import prestart_warm_child
 
-            prestart_warm_child()
+            # ready before the worker takes its first point: the sweep's points then start
+            # with every child imported (SweepOutcome.startup_s includes them)
+            prestart_warm_child(wait_s=WARM_START_WAIT_S)
         else:
             # a point's imports
             from camt.orchestration.metrics import shift  # noqa: F401
             from camt.orchestration.running import runner  # noqa: F401
+
+
+@functools.cache
+def _plugin_class() -> type:
+    """FmuFilesPlugin: FmuFiles as a distributed WorkerPlugin (register_plugin takes only
+    its subclasses), made on first use so that importing this module imports no distributed.
+    Named as a module attribute (PEP 562 __getattr__ below), so that it pickles by name."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    cls = type("FmuFilesPlugin", (FmuFiles, WorkerPlugin), {"__module__": __name__})
+    cls.__doc__ = FmuFiles.__doc__
+    globals()["FmuFilesPlugin"] = cls
+    return cls
+
+
+def __getattr__(name: str):
+    if name == "FmuFilesPlugin":
+        return _plugin_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _fmu_payload(sweep: Sweep) -> tuple[dict[str, str], dict[str, tuple[str, bytes]]]:
@@ -886,7 +920,8 @@ def run_sweep(
     t0 = time.perf_counter()
     n_workers = 0
     # perf_counter (and process_time) when the cluster was up, when the last row was written
-    marks = {"ready": t0, "last": t0, "ready_cpu": 0.0, "last_cpu": 0.0}
+    marks = {"ready": t0, "last": t0, "ready_cpu": 0.0, "last_cpu": 0.0, "workers_cpu": 0.0,
+             "tasks": 0}  # fmt: skip
     try:
         if todo:
             n_workers, failed = _run_on_dask(
@@ -899,7 +934,33 @@ def run_sweep(
     write_report(sweep, out)
     return SweepOutcome(out, len(sweep.points), len(done), len(todo), failed, wall, n_workers,
                         marks["ready"] - t0, marks["last"] - t0,
-                        marks["last_cpu"] - marks["ready_cpu"])  # fmt: skip
+                        marks["last_cpu"] - marks["ready_cpu"], marks["workers_cpu"],
+                        marks["tasks"])  # fmt: skip
+
+
+#: Dask settings of a sweep's client and LocalCluster (a LocalCluster's nannies pass them on
+#: to their workers). Diagnostics that cost the points CPU: measured idle, a 2-worker
+#: LocalCluster with the defaults takes ~90 ms/s of CPU in the parent (client, scheduler,
+#: nannies) and ~30 ms/s in each worker — ~8 % of 2 cores — and with these ~22 ms/s and
+#: ~9 ms/s (make bench-sweep reports the idle figures).
+DASK_CONFIG = {
+    # a point whose worker died runs once more elsewhere, then it is a failed row
+    "distributed.scheduler.allowed-failures": 1,
+    # one task on a worker at a time (the default, 1.1, gives a 1-thread worker a second one
+    # to queue): a worker that dies then takes only the task that killed it towards its
+    # allowed failures, not an innocent queued one too; with chunks, the worker's wait for
+    # its next task is a round trip per chunk
+    "distributed.scheduler.worker-saturation": 1.0,
+    # the workers' statistical profiler samples every thread every 10 ms: ~15 ms of a
+    # worker's CPU per point, for a dashboard a LocalCluster does not even serve
+    "distributed.worker.profile.enabled": False,
+    # every server (scheduler, nanny, worker) wakes every 20 ms only to time its event loop
+    # (a warning when it was blocked for seconds): the largest idle cost
+    "distributed.admin.tick.interval": "1s",
+    # psutil's CPU, memory, disk and network counters for the dashboard, every 0.5 s in
+    # every server; the memory limits do not use it (distributed.worker.memory.*, untouched)
+    "distributed.admin.system-monitor.interval": "5s",
+}
 
 
 def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, scheduler, results, bar,
@@ -910,11 +971,7 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
-    # the workers' statistical profiler samples every thread every 10 ms: ~15 ms of a
-    # worker's CPU per point, for a dashboard a LocalCluster does not even serve
-    config = {"distributed.scheduler.allowed-failures": 1,
-              "distributed.worker.profile.enabled": False}  # fmt: skip
-    with dask.config.set(config):
+    with dask.config.set(DASK_CONFIG):
         if scheduler is None:
             n = workers or os.cpu_count() or 1
             cluster = LocalCluster(
@@ -929,32 +986,33 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
             client = Client(scheduler)
         try:
             if files:
-                client.register_plugin(FmuFilesPlugin(files, isolation))
+                client.register_plugin(_plugin_class()(files, isolation))
             n_workers = len(client.scheduler_info().get("workers", {}))
             marks = {} if marks is None else marks
+            marks["tasks"] = 0
+            workers_cpu = _workers_cpu_s(client)
             marks["ready"], marks["ready_cpu"] = time.perf_counter(), time.process_time()
-            size = chunk_size(
-                len(todo), max(n_workers, 1), isolation if backend == "fmu" else "none"
-            )
-            futures = {}
-            for k in range(0, len(todo), size):
-                chunk = todo[k : k + size]
-                ids = [point_id(values) for _, values in chunk]
-                key = f"camt-point-{ids[0]}" if size == 1 else f"camt-points-{'-'.join(ids)}"
-                fut = client.submit(
-                    run_points, sweep.base, [values for _, values in chunk], backend, timeout,
-                    sweep.shift, sweep.metrics, fmu_sha, isolation, key=key, pure=False,
-                    retries=0,
-                )  # fmt: skip
-                futures[fut] = chunk
+            sizes = chunk_sizes(len(todo), max(n_workers, 1))
+            args = (sweep, backend, timeout, fmu_sha, isolation)
+            starts = itertools.accumulate(sizes, initial=0)
+            chunks = [todo[k : k + size] for k, size in zip(starts, sizes, strict=False)]
+            futures = {_submit(client, chunk, *args): chunk for chunk in chunks}
+            pending = as_completed(futures)
             failed = 0
-            for fut in as_completed(futures):
-                chunk = futures[fut]
+            for fut in pending:
+                chunk = futures.pop(fut)
                 try:
                     rows = fut.result()
                 except Exception as exc:  # the worker died under the point (KilledWorker), ...
-                    rows = [{"status": "failed", "error": f"worker lost: {_one_line(exc)}"}
-                            for _ in chunk]  # fmt: skip
+                    if len(chunk) > 1:  # which point was it? each once more, on its own
+                        fut.release()
+                        for item in chunk:
+                            single = _submit(client, [item], *args)
+                            futures[single] = [item]
+                            pending.add(single)
+                        marks["tasks"] += len(chunk)
+                        continue
+                    rows = [{"status": "failed", "error": f"worker lost: {_one_line(exc)}"}]
                 for (i, values), row in zip(chunk, rows, strict=True):
                     row.update(id=point_id(values), point=i, **values)
                     judge(sweep, row)
@@ -964,6 +1022,8 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
                 results.append_all(rows)
                 fut.release()
                 marks["last"], marks["last_cpu"] = time.perf_counter(), time.process_time()
+            marks["tasks"] += len(chunks)
+            marks["workers_cpu"] = _cpu_since(workers_cpu, _workers_cpu_s(client))
         finally:
             client.close()
             if cluster is not None:
@@ -971,23 +1031,86 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
     return n_workers, failed
 
 
-#: the most points one Dask task runs (isolated points only, see chunk_size)
+def _submit(client, chunk: list[tuple[int, dict]], sweep: Sweep, backend: str, timeout: float,
+            fmu_sha: dict[str, str], isolation: str):  # fmt: skip
+    """One Dask task: run_points over the chunk's points (key: camt-point-ID for one point,
+    camt-points-ID-ID-... for more; the scheduler retries it once when its worker dies)."""
+    ids = [point_id(values) for _, values in chunk]
+    key = f"camt-point-{ids[0]}" if len(ids) == 1 else f"camt-points-{'-'.join(ids)}"
+    return client.submit(
+        run_points, sweep.base, [values for _, values in chunk], backend, timeout, sweep.shift,
+        sweep.metrics, fmu_sha, isolation, key=key, pure=False, retries=0,
+    )  # fmt: skip
+
+
+def worker_cpu_s() -> float:
+    """CPU time [s] of this process, its live children (a worker's warm child) and its
+    children that ended (replaced warm children): what a worker spent, run on it."""
+    import resource
+
+    import psutil
+
+    total = 0.0
+    for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN):
+        usage = resource.getrusage(who)
+        total += usage.ru_utime + usage.ru_stime
+    for child in psutil.Process().children(recursive=True):
+        try:
+            times = child.cpu_times()
+        except psutil.Error:  # ended meanwhile (then in RUSAGE_CHILDREN once reaped)
+            continue
+        total += times.user + times.system
+    return total
+
+
+def _workers_cpu_s(client) -> dict[str, float]:
+    """worker_cpu_s of every worker, by address (empty when they cannot be asked)."""
+    try:
+        return client.run(worker_cpu_s)
+    except Exception:  # a worker that is gone, a cluster that forbids run: no figure
+        return {}
+
+
+def _cpu_since(before: dict[str, float], after: dict[str, float]) -> float:
+    """CPU [s] the workers present at both moments spent in between."""
+    return sum(after[w] - before[w] for w in after.keys() & before.keys())
+
+
+#: the most points one Dask task runs (see chunk_sizes)
 MAX_CHUNK = 8
 
 
-def chunk_size(n_points: int, n_workers: int, isolation: str) -> int:
-    """Points per Dask task. A task costs the scheduler, the client and the worker ~25-60 ms
-    of CPU (measured, make bench-sweep), half a short point: isolated points (a point cannot
-    take its worker down) go in chunks of up to MAX_CHUNK, keeping ≥ 4 tasks per worker for
-    the balance at the end. In-process points go one per task: a crash kills the worker, and
-    Dask's retry of the task would re-run — and report lost — every point in it."""
-    if isolation == "none":
-        return 1
-    return max(1, min(MAX_CHUNK, n_points // (4 * n_workers)))
+def chunk_sizes(n_points: int, n_workers: int) -> list[int]:
+    """Points per Dask task, in submission order (they sum to n_points). A task costs the
+    scheduler and the client ~12 ms of CPU and the worker ~8 ms (measured on 2 cores with
+    the sweep's DASK_CONFIG), a tenth of a point: points go in chunks, each of up to
+    MAX_CHUNK and at most 1/(2 n_workers) of the points still left, so that the chunks
+    shrink to single points towards the end (guided self-scheduling: a worker that runs out
+    of work waits for at most about one point of another's, instead of up to a whole chunk
+    — with 2 workers and chunks of 8, up to 8 % of a 96-point sweep).
+
+    In-process points (isolation "none") too: their crash kills the worker, and the
+    scheduler's retry of the chunk elsewhere kills that one too, but _run_on_dask then runs
+    each of the chunk's points once more on its own, so that only the point that crashed
+    is reported lost (at the price of two more worker restarts per such point) — the same
+    rows as one point per task."""
+    sizes = []
+    left = n_points
+    while left > 0:
+        size = max(1, min(MAX_CHUNK, left // (2 * n_workers)))
+        sizes.append(size)
+        left -= size
+    return sizes
+
+
+def chunk_size(n_points: int, n_workers: int) -> int:
+    """The first (largest) of chunk_sizes: points per Dask task at the start of a sweep."""
+    sizes = chunk_sizes(n_points, n_workers)
+    return sizes[0] if sizes else 1
 
 
 def run_points(base: Scenario, points: list[dict], *args) -> list[dict]:
-    """run_point for each of `points` in turn (one Dask task: see chunk_size)."""
+    """run_point for each of `points` in turn (one Dask task: see chunk_sizes)."""
     return [run_point(base, values, *args) for values in points]
 
 
