@@ -5,6 +5,7 @@ folder."""
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -123,6 +124,17 @@ print(build(spec, Path(sys.argv[2])))
 """
 
 
+SWEEP_RUN = """
+import json, sys
+from pathlib import Path
+from camt.orchestration.studies.sweep import load_sweep, run_sweep
+folder = Path(sys.argv[1])
+o = run_sweep(load_sweep(folder / "sweep.yaml"), folder / "out", backend="fmu", workers=1,
+              isolation="none", quiet=True)
+print(json.dumps({"ran": o.ran, "failed": o.failed, "tasks": o.tasks}))
+"""
+
+
 @pytest.mark.integration
 def test_a_point_that_crashes_its_worker_in_a_chunk_is_the_only_one_lost(tmp_path):
     """In-process points go in chunks too: the point whose FMU kills the worker takes its
@@ -131,7 +143,7 @@ def test_a_point_that_crashes_its_worker_in_a_chunk_is_the_only_one_lost(tmp_pat
     import subprocess
     import sys
 
-    from camt.orchestration.studies.sweep import load_sweep, point_id, run_sweep
+    from camt.orchestration.studies.sweep import point_id
     from camt.orchestration.studies.sweep_results import read_results
 
     repo = Path(__file__).resolve().parents[2]
@@ -148,12 +160,16 @@ def test_a_point_that_crashes_its_worker_in_a_chunk_is_the_only_one_lost(tmp_pat
         "  controller.t_release: [0.03, 0.0666, 0.05, 0.04, 0.06, 0.07]\n"
         "metrics: [duration]\ntimeout: 60.0\n"
     )
-    sweep = load_sweep(tmp_path / "sweep.yaml")
     assert chunk_sizes(6, 1)[0] == 3  # the crashing point is in the first chunk of three
-    outcome = run_sweep(sweep, tmp_path / "out", backend="fmu", workers=1, isolation="none")
+    # in a child process with a deadline: this sweep hung twice (> 6 min) while it was being
+    # written, before worker-saturation 1.0, cause not found; a hang must fail, not stall
+    proc = subprocess.run([sys.executable, "-c", SWEEP_RUN, str(tmp_path)], capture_output=True,
+                          text=True, timeout=300, cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    outcome = json.loads(proc.stdout.strip().splitlines()[-1])
     rows = {r["id"]: r for r in read_results(tmp_path / "out" / "results.csv")[1]}
-    assert (outcome.ran, outcome.failed) == (6, 1) and len(rows) == 6
+    assert (outcome["ran"], outcome["failed"]) == (6, 1) and len(rows) == 6
     crashed = point_id({"controller.t_release": 0.0666})
     assert rows[crashed]["status"] == "failed" and "worker lost" in rows[crashed]["error"]
     assert all(r["status"] == "ok" for i, r in rows.items() if i != crashed), rows
-    assert outcome.tasks == 4 + 3  # the chunks, then the lost chunk's points one by one
+    assert outcome["tasks"] == 4 + 3  # the chunks, then the lost chunk's points one by one
