@@ -24,8 +24,18 @@ def builds(monkeypatch):
     return calls
 
 
+def _named(fmus: tuple[Path, Path]):
+    """scenarios/upshift_1_2.yaml with its plant and controller FMUs named by path (they need
+    not exist: load() checks a named file, the staleness check only compares paths)."""
+    s = load(ROOT / "scenarios" / "upshift_1_2.yaml")
+    plant = dataclasses.replace(s.plant, fmu=fmus[0], default_fmu=False)
+    ctl = dataclasses.replace(s.controller, fmu=fmus[1], default_fmu=False)
+    return dataclasses.replace(s, plant=plant, controller=ctl)
+
+
 def test_a_scenario_naming_the_fmi3_builds_rebuilds_them(builds):
-    runner.ensure_default_fmus(load(ROOT / "scenarios" / "fmi3" / "upshift_1_2_align.yaml"), True)
+    folder = runner.DEFAULT_FMUS["plant"].parent  # as scenarios/fmi3/*.yaml name them
+    runner.ensure_default_fmus(_named(tuple(folder / n for n in runner.FMI3_NAMES)), True)
     assert builds == ["fmi3"]
 
 
@@ -35,9 +45,6 @@ def test_the_default_fmus_are_rebuilt_for_a_scenario_that_uses_them(builds):
 
 
 def test_a_third_partys_fmu_is_never_rebuilt(builds):
-    s = load(ROOT / "scenarios" / "upshift_1_2.yaml")
     elsewhere = ROOT / "tests" / "interop" / "third_party"
-    plant = dataclasses.replace(s.plant, fmu=elsewhere / "Rigid.fmu", default_fmu=False)
-    ctl = dataclasses.replace(s.controller, fmu=elsewhere / "Open.fmu", default_fmu=False)
-    runner.ensure_default_fmus(dataclasses.replace(s, plant=plant, controller=ctl), True)
+    runner.ensure_default_fmus(_named((elsewhere / "Rigid.fmu", elsewhere / "Open.fmu")), True)
     assert builds == []
