@@ -53,7 +53,8 @@ POINTS = 8  # points timed one by one (part 1)
 REPEATS = 3  # rounds over them
 COLD_POINTS = 2  # of those, also with a fresh child each (first round only)
 SWEEP_POINTS = 96  # points of each whole sweep (part 2)
-SWEEP_REPEATS = 2  # interleaved rounds of the four whole-sweep configurations
+SWEEP_REPEATS = 3  # interleaved rounds of the four whole-sweep configurations (odd: a
+# median that is one run; rounds differ by up to 20 % on this machine)
 CONFIGS = (("none", 1), ("warm", 1), ("none", 2), ("warm", 2))
 
 _SWEEP_RUN = """
