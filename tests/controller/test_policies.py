@@ -4,6 +4,7 @@ force engagement model (PHYSICS.md §7) driven by the unchanged stage machine.""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -94,10 +95,11 @@ def test_disengage_hold_keeps_the_gear_for_the_hold_time():
     assert Stage.FAULT not in [s for _, s in events]
 
 
-def _upshift_td20(**ctl):
+@functools.cache
+def _upshift_td20_run(**ctl):
     """Issue 15's case: 1→2 at t_D = 20 ms, 200 N·m, from 4 m/s, the default (force)
-    engagement model. Returns the shift time, the disengage delay (stage 2 to 3), the rms of
-    the jerk over the 0.3 s after stage 1 and the peak jerk from the request on [m/s³]."""
+    engagement model, run once per set of controller overrides. Returns the stage events
+    [(t, stage)] and the time [s], jerk [m/s³] and acceleration [m/s²] arrays."""
     p = PlantParameters()
     params = ControllerParameters.from_plant(p, t_D=0.02, **ctl)
     ctl_, outs, _ = _drive(p, params, 1, 4.0, lambda t: 200.0, requests=((0.05, 2),),
@@ -105,12 +107,20 @@ def _upshift_td20(**ctl):
     events = [(e.time, e.to_stage) for e in ctl_.events]
     assert Stage.FAULT not in [s for _, s in events]
     assert outs[-1].engaged_gear == 2
+    t = np.array([o.time for o in outs])
+    jerk = np.array([o.vehicle_jerk for o in outs])
+    acceleration = np.array([o.vehicle_acceleration for o in outs])
+    return events, t, jerk, acceleration
+
+
+def _upshift_td20(**ctl):
+    """The shift time, the disengage delay (stage 2 to 3), the rms of the jerk over the 0.3 s
+    after stage 1 and the peak jerk from the request on [m/s³] of _upshift_td20_run."""
+    events, t, jerk, _ = _upshift_td20_run(**ctl)
     start = next(t for t, s in events if s == Stage.RELEASE)
     t2 = next(t for t, s in events if s == Stage.DISENGAGE)
     t3 = next(t for t, s in events if s == Stage.SPEED_SYNC)
     end = next(t for t, s in events if s == Stage.DRIVING and t > start)
-    t = np.array([o.time for o in outs])
-    jerk = np.array([o.vehicle_jerk for o in outs])
     window = (t >= t2) & (t < t2 + 0.3)
     rms = float(np.sqrt(np.mean(jerk[window] ** 2)))
     return end - start, t3 - t2, rms, float(np.max(np.abs(jerk[t > start])))
@@ -161,16 +171,10 @@ def test_no_controller_lowers_the_ringing_3x_with_the_sleeve_out_within_40_ms():
     shape, so any controller has rms ≥ √((Δa_r²/0.05 s + Δa_i²/0.25 s)/0.3 s): 42 m/s³,
     about half the undamped 87 m/s³, not a third. (The defaults reach 64 m/s³; the damped
     stage 2 47 m/s³ because it takes 88 ms.)"""
-    p = PlantParameters()
-    params = ControllerParameters.from_plant(p, t_D=0.02)
-    ctl, outs, _ = _drive(p, params, 1, 4.0, lambda t: 200.0, requests=((0.05, 2),),
-                          seconds=0.7)  # fmt: skip
-    events = [(e.time, e.to_stage) for e in ctl.events]
+    events, t, _, a = _upshift_td20_run()
     t2 = next(t for t, s in events if s == Stage.DISENGAGE)
     t3 = next(t for t, s in events if s == Stage.SPEED_SYNC)
     t4 = next(t for t, s in events if s == Stage.ENGAGE)
-    t = np.array([o.time for o in outs])
-    a = np.array([o.vehicle_acceleration for o in outs])
     a2 = float(a[t >= t2][0])
     a_coast = float(np.median(a[(t >= t3) & (t < t4)]))  # neutral: the road load alone
     a_end = float(a[t < t2 + 0.3][-1])

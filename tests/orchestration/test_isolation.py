@@ -14,8 +14,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -76,37 +74,14 @@ class FaultyController(ShiftController):
             self.motor_voltage = float("nan")
 '''
 
-BUILD = """
-import sys
-from dataclasses import dataclass
-from pathlib import Path
-from camt.fmus.build import FmuSpec, build
-
-@dataclass(frozen=True)
-class Spec(FmuSpec):
-    source: str = ""
-
-    @property
-    def adapter(self):
-        return Path(self.source)
-
-spec = Spec("FaultyController", "faulty_controller", "controller", "ports", source=sys.argv[1])
-print(build(spec, Path(sys.argv[2])))
-"""
-
 T_FAULT = 0.03
 H = 1.0e-4
 
 
 @pytest.fixture(scope="module")
-def faulty_fmu(tmp_path_factory) -> Path:
+def faulty_fmu(tmp_path_factory, controller_variant_fmu) -> Path:
     folder = tmp_path_factory.mktemp("faulty")
-    source = folder / "faulty_controller.py"
-    source.write_text((REPO / "fmus" / "shift_controller.py").read_text() + FAULTY)
-    out = folder / "build"
-    subprocess.run([sys.executable, "-c", BUILD, str(source), str(out)], check=True,
-                   capture_output=True, cwd=folder)  # fmt: skip
-    return out / "FaultyController.fmu"
+    return controller_variant_fmu(folder, "FaultyController", "faulty_controller", FAULTY)
 
 
 @pytest.fixture

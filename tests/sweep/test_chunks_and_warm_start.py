@@ -105,25 +105,6 @@ class CrashingController(ShiftController):
         super()._step(t, h)
 '''
 
-BUILD = """
-import sys
-from dataclasses import dataclass
-from pathlib import Path
-from camt.fmus.build import FmuSpec, build
-
-@dataclass(frozen=True)
-class Spec(FmuSpec):
-    source: str = ""
-
-    @property
-    def adapter(self):
-        return Path(self.source)
-
-spec = Spec("CrashingController", "crashing_controller", "controller", "ports", source=sys.argv[1])
-print(build(spec, Path(sys.argv[2])))
-"""
-
-
 SWEEP_RUN = """
 import json, sys
 from pathlib import Path
@@ -136,7 +117,9 @@ print(json.dumps({"ran": o.ran, "failed": o.failed, "tasks": o.tasks}))
 
 
 @pytest.mark.integration
-def test_a_point_that_crashes_its_worker_in_a_chunk_is_the_only_one_lost(tmp_path):
+def test_a_point_that_crashes_its_worker_in_a_chunk_is_the_only_one_lost(
+    tmp_path, controller_variant_fmu
+):
     """In-process points go in chunks too: the point whose FMU kills the worker takes its
     chunk down (twice: the scheduler's retry), then the chunk's points run one by one, so
     that exactly that point is a "worker lost" row and the others are ok."""
@@ -146,12 +129,7 @@ def test_a_point_that_crashes_its_worker_in_a_chunk_is_the_only_one_lost(tmp_pat
     from camt.orchestration.studies.sweep import point_id
     from camt.orchestration.studies.sweep_results import read_results
 
-    repo = Path(__file__).resolve().parents[2]
-    source = tmp_path / "crashing_controller.py"
-    source.write_text((repo / "fmus" / "shift_controller.py").read_text() + CRASHING)
-    subprocess.run([sys.executable, "-c", BUILD, str(source), str(tmp_path / "build")],
-                   check=True, capture_output=True, cwd=tmp_path)  # fmt: skip
-    fmu = tmp_path / "build" / "CrashingController.fmu"
+    fmu = controller_variant_fmu(tmp_path, "CrashingController", "crashing_controller", CRASHING)
     (tmp_path / "base.yaml").write_text(
         BASE.replace("controller: {", f"controller: {{fmu: {fmu}, ")
     )

@@ -554,11 +554,11 @@ static int drive_requests(CamtController *m, double t, int engaged, double wf, d
 }
 
 /* The estimated dog torque λ̂ = KT·I − c_m ω1 − J_m ω1' [N·m]: what the motor side's own
- * torque balance leaves for the dog (in gear) or for a chamfer turning it (at the teeth); ω1'
- * from the last sample's motor speed. */
-static double dog_torque_estimate(const CamtController *m, double w1, double i_m) {
-    const CamtControllerParams *p = &m->p;
-    return p->KT * i_m - p->c_m * w1 - p->J_m * (w1 - m->s.w1_prev) / m->s.h;
+ * torque balance leaves for the dog (in gear) or for a chamfer turning it (at the teeth),
+ * with ω1' = (ω1 − w_before)/dt: over the last sample, or its mean over a longer wait. */
+static double dog_torque_estimate(const CamtControllerParams *p, double w1, double i_m,
+                                  double w_before, double dt) {
+    return p->KT * i_m - p->c_m * w1 - p->J_m * (w1 - w_before) / dt;
 }
 
 /* The anti-jerk damping torque (PHYSICS.md §8) in gear eg: −K·(ω1 − i_g·ω_wheel) [N·m], a
@@ -663,9 +663,9 @@ static int advance(CamtController *m, double t, int eg, double xs, double w1, do
                 s->block_speed = w1;
             }
             double waited = t - s->block_since;
-            int turned = waited > 0.0 && fabs(p->KT * i_m - p->c_m * w1 -
-                                              p->J_m * (w1 - s->block_speed) / waited) >=
-                                             p->block_torque;
+            int turned =
+                waited > 0.0 &&
+                fabs(dog_torque_estimate(p, w1, i_m, s->block_speed, waited)) >= p->block_torque;
             if (fabs(xs - s->block_position) > 1e-5 ||
                 (turned && waited >= p->block_detect_time && t >= s->free_until)) {
                 s->block_position = xs;
@@ -809,7 +809,7 @@ CamtStatus camt_controller_step(CamtController *m, double t, double h,
          * §2); once the sleeve moves out it is not held back (disengage_timeout still
          * applies) */
         if (stage == CAMT_STAGE_DISENGAGE && eg != 0 && !s->pulling) {
-            double lam = dog_torque_estimate(m, w1, i_m);
+            double lam = dog_torque_estimate(p, w1, i_m, s->w1_prev, s->h);
             if (t - s->t0 < p->disengage_hold_time ||
                 (p->disengage_torque > 0.0 && fabs(lam) >= p->disengage_torque))
                 gsel = s->gear_from;
