@@ -279,7 +279,7 @@ def _export_fmu(args) -> int:
 
 def _sweep(args) -> int:
     from camt.orchestration.scenario.language import ScenarioError
-    from camt.orchestration.studies.sweep import load_sweep, run_sweep
+    from camt.orchestration.studies.sweep import NoWorkersError, load_sweep, run_sweep
 
     out = args.out
     try:
@@ -301,6 +301,9 @@ def _sweep(args) -> int:
     except ScenarioError as exc:
         print(f"camt sweep: {exc}", file=sys.stderr)
         return BAD_INPUT
+    except NoWorkersError as exc:
+        print(f"camt sweep: {exc}", file=sys.stderr)
+        return RUN_FAILED
     except KeyboardInterrupt:
         print(f"\ncamt sweep: interrupted; the finished points are in {out}/results.csv "
               "(--resume continues)", file=sys.stderr)  # fmt: skip

@@ -960,7 +960,66 @@ DASK_CONFIG = {
     # psutil's CPU, memory, disk and network counters for the dashboard, every 0.5 s in
     # every server; the memory limits do not use it (distributed.worker.memory.*, untouched)
     "distributed.admin.system-monitor.interval": "5s",
+    # a LocalCluster closes a worker's nanny for good when, this long after the worker left
+    # the scheduler, no worker of its name is back (distributed's default, 15 s): a point
+    # that kills its worker again and again (the scheduler's retry, then the chunk's points
+    # one by one) left the check to meet the worker mid-restart, closed its nanny, and the
+    # sweep waited for a worker forever (1 run in 3 with 1 worker); _WorkerWatch reopens
+    # such a worker, and this keeps it from being closed in the first place
+    "distributed.deploy.lost-worker-timeout": "1h",
 }
+
+#: how often [s] a sweep checks its cluster while it waits for a task (_WorkerWatch)
+WATCH_INTERVAL_S = 2.0
+#: how long [s] a sweep waits with points left and no worker at all before it gives up
+#: (NoWorkersError): a LocalCluster restarts a dead worker in ~3 s, a user's cluster may be
+#: restarting its workers
+NO_WORKERS_TIMEOUT_S = 120.0
+
+
+class NoWorkersError(RuntimeError):
+    """The sweep's Dask cluster has had no worker for NO_WORKERS_TIMEOUT_S with points left:
+    the rows of the finished points are in results.csv, `--resume` runs the rest."""
+
+
+class _WorkerWatch:
+    """What _run_on_dask does while it waits for a task, every WATCH_INTERVAL_S: reopens the
+    workers of its own LocalCluster that the cluster closed (see DASK_CONFIG's
+    lost-worker-timeout), and raises NoWorkersError once the scheduler has had no worker
+    for `timeout` seconds — a sweep that cannot go on says so instead of waiting forever."""
+
+    def __init__(self, client, cluster, n_workers: int, timeout: float, where: str) -> None:
+        self.client, self.cluster, self.n_workers = client, cluster, n_workers
+        self.timeout, self.where = timeout, where
+        self.last_seen = time.monotonic()
+        self.next_check = self.last_seen + WATCH_INTERVAL_S
+
+    def __call__(self, left: int) -> None:
+        now = time.monotonic()
+        if now < self.next_check:
+            return
+        self.next_check = now + WATCH_INTERVAL_S
+        if self.cluster is not None and len(self.cluster.workers) < self.n_workers:
+            self.cluster.scale(self.n_workers)  # its worker_spec still names the closed ones
+        if self.client.scheduler_info()["workers"]:
+            self.last_seen = now
+        elif now - self.last_seen > self.timeout:
+            raise NoWorkersError(
+                f"{self.where}: no Dask worker for {now - self.last_seen:.0f} s with {left} "
+                "point(s) left; the finished points are in results.csv (--resume runs the rest)"
+            )
+
+
+def _completed(pending, watch: _WorkerWatch, points_left, poll_s: float = 0.05):
+    """The futures of the distributed.as_completed `pending` as they finish (futures added
+    to it meanwhile included), calling watch(points_left()) while none is ready
+    (as_completed's own iterator waits without end)."""
+    while not pending.is_empty():
+        if pending.has_ready():
+            yield next(pending)
+        else:
+            watch(points_left())
+            time.sleep(poll_s)
 
 
 def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, scheduler, results, bar,
@@ -998,8 +1057,14 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
             chunks = [todo[k : k + size] for k, size in zip(starts, sizes, strict=False)]
             futures = {_submit(client, chunk, *args): chunk for chunk in chunks}
             pending = as_completed(futures)
+            where = f"scheduler {scheduler}" if scheduler else f"LocalCluster of {n} workers"
+            watch = _WorkerWatch(client, cluster, n_workers, NO_WORKERS_TIMEOUT_S, where)
             failed = 0
-            for fut in pending:
+
+            def points_left() -> int:
+                return sum(len(chunk) for chunk in futures.values())
+
+            for fut in _completed(pending, watch, points_left):
                 chunk = futures.pop(fut)
                 try:
                     rows = fut.result()

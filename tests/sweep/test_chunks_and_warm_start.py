@@ -117,12 +117,6 @@ print(json.dumps({"ran": o.ran, "failed": o.failed, "tasks": o.tasks}))
 
 
 @pytest.mark.integration
-@pytest.mark.skip(
-    reason="known bug, issue 18 (open): with isolation 'none' a sweep whose point "
-    "kills its worker can hang after the lost chunk's points are re-run one per "
-    "task (the scheduler marks the crashing point failed after 2 dead workers, "
-    "then run_sweep does not return); seen in 1 of ~6 runs on 2026-12-18"
-)
 def test_a_point_that_crashes_its_worker_in_a_chunk_is_the_only_one_lost(
     tmp_path, controller_variant_fmu
 ):
@@ -145,8 +139,9 @@ def test_a_point_that_crashes_its_worker_in_a_chunk_is_the_only_one_lost(
         "metrics: [duration]\ntimeout: 60.0\n"
     )
     assert chunk_sizes(6, 1)[0] == 3  # the crashing point is in the first chunk of three
-    # in a child process with a deadline: this sweep hung twice (> 6 min) while it was being
-    # written, before worker-saturation 1.0, cause not found; a hang must fail, not stall
+    # in a child process with a deadline: this sweep used to hang in 1 run of 3 (the
+    # LocalCluster closed the nanny of a worker caught mid-restart: DASK_CONFIG's
+    # lost-worker-timeout, _WorkerWatch); a hang must fail, not stall
     proc = subprocess.run([sys.executable, "-c", SWEEP_RUN, str(tmp_path)], capture_output=True,
                           text=True, timeout=300, cwd=tmp_path)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -157,3 +152,61 @@ def test_a_point_that_crashes_its_worker_in_a_chunk_is_the_only_one_lost(
     assert rows[crashed]["status"] == "failed" and "worker lost" in rows[crashed]["error"]
     assert all(r["status"] == "ok" for i, r in rows.items() if i != crashed), rows
     assert outcome["tasks"] == 4 + 3  # the chunks, then the lost chunk's points one by one
+
+
+class _FakeCluster:
+    def __init__(self, n: int) -> None:
+        self.workers = {f"w{i}": object() for i in range(n)}
+        self.scaled: list[int] = []
+
+    def scale(self, n: int) -> None:
+        self.scaled.append(n)
+
+
+class _FakeClient:
+    def __init__(self, workers: dict) -> None:
+        self.workers = workers
+
+    def scheduler_info(self) -> dict:
+        return {"workers": self.workers}
+
+
+def test_the_watch_reopens_the_workers_its_cluster_closed(monkeypatch):
+    from camt.orchestration.studies import sweep
+
+    clock = [100.0]
+    monkeypatch.setattr(sweep.time, "monotonic", lambda: clock[0])
+    cluster = _FakeCluster(1)  # of 2: the LocalCluster closed one worker's nanny
+    watch = sweep._WorkerWatch(_FakeClient({"tcp://a": {}}), cluster, 2, 60.0, "here")
+    watch(5)
+    assert cluster.scaled == []  # not before WATCH_INTERVAL_S
+    clock[0] += sweep.WATCH_INTERVAL_S
+    watch(5)
+    assert cluster.scaled == [2]
+    cluster.workers["w1"] = object()
+    clock[0] += sweep.WATCH_INTERVAL_S
+    watch(5)
+    assert cluster.scaled == [2]  # all there: nothing more to open
+
+
+def test_the_watch_gives_up_after_the_timeout_without_a_worker(monkeypatch):
+    from camt.orchestration.studies import sweep
+
+    clock = [100.0]
+    monkeypatch.setattr(sweep.time, "monotonic", lambda: clock[0])
+    client = _FakeClient({})
+    watch = sweep._WorkerWatch(client, None, 2, 30.0, "scheduler tcp://x:1")
+    for _ in range(15):  # 30 s of checks with no worker: still waiting
+        clock[0] += sweep.WATCH_INTERVAL_S
+        watch(7)
+    client.workers = {"tcp://a": {}}  # a worker came back: the clock starts again
+    clock[0] += sweep.WATCH_INTERVAL_S
+    watch(7)
+    client.workers = {}
+    for _ in range(15):
+        clock[0] += sweep.WATCH_INTERVAL_S
+        watch(7)
+    clock[0] += sweep.WATCH_INTERVAL_S
+    with pytest.raises(sweep.NoWorkersError, match=r"scheduler tcp://x:1: no Dask worker for "
+                       r"32 s with 7 point\(s\) left.*--resume"):  # fmt: skip
+        watch(7)

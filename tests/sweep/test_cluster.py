@@ -151,3 +151,44 @@ def test_a_sweep_on_an_existing_cluster_survives_a_dying_worker(tmp_path):
     assert {r["worker"] for r in rows} <= {"wA", "wB"}
     # the point wA was running when it died ran again, on wB
     assert {r["worker"] for r in rows if r["id"] in lost} == {"wB"}
+
+
+def test_a_sweep_on_a_cluster_with_no_worker_stops_with_a_clear_error(tmp_path, monkeypatch,
+                                                                      capsys):  # fmt: skip
+    """A scheduler that has no worker (none started, all gone): `camt sweep` gives up after
+    NO_WORKERS_TIMEOUT_S with a message naming the scheduler and --resume, and exit 1 —
+    before, it waited for a worker forever."""
+    from camt.orchestration import cli
+    from camt.orchestration.studies import sweep as sweep_module
+
+    if not DASK.exists():
+        pytest.skip("the dask command line is not installed")
+    (tmp_path / "base.yaml").write_text(BASE)
+    (tmp_path / "sweep.yaml").write_text(SWEEP)
+    monkeypatch.setattr(sweep_module, "NO_WORKERS_TIMEOUT_S", 3.0)
+    monkeypatch.setattr(sweep_module, "WATCH_INTERVAL_S", 0.2)
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    args = [str(DASK), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"]
+    scheduler = _start(args, tmp_path / "scheduler.log", dict(os.environ))
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            with contextlib.suppress(OSError, TimeoutError):
+                if _workers(address) == 0:
+                    break
+            assert time.monotonic() < deadline, (tmp_path / "scheduler.log").read_text()[-2000:]
+            time.sleep(0.5)
+        t0 = time.monotonic()
+        rc = cli.main(["sweep", str(tmp_path / "sweep.yaml"), "--out", str(tmp_path / "out"),
+                       "--scheduler", address])  # fmt: skip
+        waited = time.monotonic() - t0
+    finally:
+        _stop(scheduler)
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    assert f"scheduler {address}: no Dask worker for" in err and "--resume" in err, err
+    assert "4 point(s) left" in err, err
+    assert 3.0 <= waited < 60.0
+    # what was computed (nothing) is on disk: the results file with its header
+    assert (tmp_path / "out" / "results.csv").read_text().startswith("id,")
