@@ -67,6 +67,17 @@ def _workers(address: str) -> int:
         return len(client.scheduler_info()["workers"])
 
 
+def _wait_for_workers(address: str, n: int, log: Path, timeout: float = 60.0) -> None:
+    """Until the scheduler at `address` answers with `n` workers (else fail, with its log)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        with contextlib.suppress(OSError, TimeoutError):
+            if _workers(address) == n:
+                return
+        assert time.monotonic() < deadline, log.read_text()[-2000:]
+        time.sleep(0.5)
+
+
 def _running_on(address: str, name: str, timeout: float) -> set[str]:
     """The sweep points (ids) the worker `name` is processing, once it processes one."""
     from distributed import Client
@@ -109,13 +120,7 @@ def test_a_sweep_on_an_existing_cluster_survives_a_dying_worker(tmp_path):
                 folder / "worker.log", env,
             )  # fmt: skip
             procs.append(workers[name])
-        deadline = time.monotonic() + 60
-        while True:
-            with contextlib.suppress(OSError, TimeoutError):
-                if _workers(address) == 2:
-                    break
-            assert time.monotonic() < deadline, (tmp_path / "scheduler.log").read_text()[-2000:]
-            time.sleep(0.5)
+        _wait_for_workers(address, 2, tmp_path / "scheduler.log")
 
         sweep = subprocess.Popen(
             [sys.executable, "-m", "camt.orchestration.cli", "sweep", str(sweep_file), "--out",
@@ -172,13 +177,7 @@ def test_a_sweep_on_a_cluster_with_no_worker_stops_with_a_clear_error(tmp_path, 
     args = [str(DASK), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"]
     scheduler = _start(args, tmp_path / "scheduler.log", dict(os.environ))
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            with contextlib.suppress(OSError, TimeoutError):
-                if _workers(address) == 0:
-                    break
-            assert time.monotonic() < deadline, (tmp_path / "scheduler.log").read_text()[-2000:]
-            time.sleep(0.5)
+        _wait_for_workers(address, 0, tmp_path / "scheduler.log")
         t0 = time.monotonic()
         rc = cli.main(["sweep", str(tmp_path / "sweep.yaml"), "--out", str(tmp_path / "out"),
                        "--scheduler", address])  # fmt: skip
