@@ -47,8 +47,10 @@ survived), after a point with a Python-written FMU (which runs inside the child'
 interpreter and may leave state behind), when its resident memory passes half its limit,
 and after WARM_MAX_POINTS points. Its rows are a memfd, mapped once for the child's life
 (_shared_rows, _mapped_rows): a mapping per job cost ~1000 page faults a point. What
-isolation then costs the parent is ~1 ms a point (its job files, the result), the child a
-few ms more than the same point in-process (make bench-sweep: the points' CPU alone).
+isolation then costs the parent is ~4 ms of CPU a point (the example sweep, one point after
+another: its job files and their removal ~2 ms, the watchdog's ~6 wake-ups ~1.5 ms, the
+result ~0.5 ms), the child a few ms more than the same point in-process (make bench-sweep:
+the points' CPU alone); a point is ~200-300 ms.
 
 A parent that is itself SIGKILLed leaves its job folder (camt-isolated-*) and its warm
 child's folder (camt-warm-*) in the temporary folder; its children are killed regardless.
@@ -280,11 +282,13 @@ def _run_child(scenario: Scenario, backend: str, quiet: bool, limits: Limits, su
 
 
 def _write_job(job: Path, scenario: Scenario, backend: str, quiet: bool, limits: Limits,
-               trace: Path | None = None, clean: bool = False, summary=None):  # fmt: skip
+               trace: Path | None = None, clean: bool = False, summary=None,
+               own_tmp: bool = True):  # fmt: skip
     """The job folder a child runs from: the rows (time NaN: not recorded; in `trace` when
     given, else job/trace; clean: a warm child already reset them, see _run_job), the
-    heartbeat, a temporary folder, job.pkl (the scenario, the parent's environment and
-    working directory, the summary to compute); returns the rows' shape."""
+    heartbeat, a temporary folder (own_tmp; a warm child has its own for its life), job.pkl
+    (the scenario, the parent's environment and working directory, the summary to compute);
+    returns the rows' shape."""
     shape = (scenario.n_steps + 1, len(master.SIGNALS))
     trace = job / "trace" if trace is None else trace
     size = shape[0] * shape[1] * 8
@@ -298,7 +302,8 @@ def _write_job(job: Path, scenario: Scenario, backend: str, quiet: bool, limits:
         rows[:, 0] = np.nan
         del rows
     (job / "heartbeat").write_bytes(bytes(Heartbeat.SIZE))
-    (job / "tmp").mkdir()
+    if own_tmp:
+        (job / "tmp").mkdir()
     spec = {"scenario": scenario, "backend": backend, "quiet": quiet,
             "memory_mb": limits.memory_mb, "shape": shape, "environ": dict(os.environ),
             "cwd": os.getcwd(), "trace": str(trace), "summary": summary}  # fmt: skip
@@ -342,6 +347,7 @@ class WarmChild:
             os.close(done_w)
         self.done = done_r
         self.ready = False  # its READY byte was read (wait_ready, or _watch at the first job)
+        self.status = _ProcStatus(self.proc.pid)  # sampled by _watch, job after job
 
     def wait_ready(self, timeout_s: float) -> bool:
         """Wait up to `timeout_s` for the child to have imported everything; whether it has
@@ -363,14 +369,8 @@ class WarmChild:
             return False
 
     def rss_kb(self) -> int:
-        try:
-            with open(f"/proc/{self.proc.pid}/status") as f:
-                for line in f:
-                    if line.startswith("VmRSS:"):
-                        return int(line.split()[1])
-        except (OSError, ValueError, IndexError):
-            pass
-        return 0
+        """The child's resident memory [kB] (0: it is gone)."""
+        return self.status.kb(b"VmRSS:")
 
     def close(self) -> None:
         """End the child (EOF on its stdin, then SIGKILL after 5 s) and remove its folder."""
@@ -383,6 +383,7 @@ class WarmChild:
             self.proc.wait()
         with contextlib.suppress(OSError):
             os.close(self.done)
+        self.status.close()
         self._close_rows()
         shutil.rmtree(self.folder, ignore_errors=True)
 
@@ -495,21 +496,21 @@ def _run_warm(scenario: Scenario, backend: str, quiet: bool, limits: Limits, sum
     try:
         child = _warm_child(limits.memory_mb)
         shape = _write_job(job, scenario, backend, quiet, limits, child.trace,
-                           child.trace_clean, summary)  # fmt: skip
+                           child.trace_clean, summary, own_tmp=False)  # fmt: skip
         started = time.monotonic()
         if not child.submit(job):  # it died between two points: once more, in a new one
             _retire(child)
             child = _warm_child(limits.memory_mb)
-            shutil.rmtree(job / "tmp", ignore_errors=True)
             shape = _write_job(job, scenario, backend, quiet, limits, child.trace,
-                               summary=summary)  # fmt: skip
+                               summary=summary, own_tmp=False)  # fmt: skip
             started = time.monotonic()
             child.submit(job)
         child.trace_clean = False
         with open(job / "heartbeat", "rb") as f:
             beat_map = mmap.mmap(f.fileno(), Heartbeat.SIZE, access=mmap.ACCESS_READ)
         heartbeat = Heartbeat(beat_map)
-        watch = _watch(child.proc, heartbeat, limits, started, done=child.done)
+        watch = _watch(child.proc, heartbeat, limits, started, done=child.done,
+                       status=child.status)  # fmt: skip
         wall = time.monotonic() - started
         result, info, value = _outcome(
             job, child.proc, heartbeat, watch, limits, shape, wall, exited=not watch.done,
@@ -548,9 +549,13 @@ class _Watch:
 
 
 def _watch(proc: subprocess.Popen, heartbeat: Heartbeat, limits: Limits, started: float,
-           done: int | None = None):  # fmt: skip
-    """Watch the child until it exits, or (done: a warm child's pipe) reports the job done."""
+           done: int | None = None, status: _ProcStatus | None = None):  # fmt: skip
+    """Watch the child until it exits, or (done: a warm child's pipe) reports the job done.
+    status: the child's /proc status, kept open by a warm child (else opened here)."""
     w = _Watch()
+    own_status = status is None
+    if own_status:
+        status = _ProcStatus(proc.pid)
     try:
         pidfd = os.pidfd_open(proc.pid)  # readable when the child exits: no exit latency
     except (AttributeError, OSError):  # no pidfd (Linux < 5.3): poll
@@ -579,7 +584,7 @@ def _watch(proc: subprocess.Popen, heartbeat: Heartbeat, limits: Limits, started
             snap = heartbeat.snapshot()
             if snap != last:
                 last, since = snap, now
-            w.vm_peak_kb = max(w.vm_peak_kb, _vm_peak_kb(proc.pid))
+            w.vm_peak_kb = max(w.vm_peak_kb, status.kb(b"VmPeak:"))
             w.fmu, w.call, w.time = heartbeat.read()
             w.stuck_s = now - since
             if limits.call_s is not None and w.call is not None and w.stuck_s > limits.call_s:
@@ -592,6 +597,8 @@ def _watch(proc: subprocess.Popen, heartbeat: Heartbeat, limits: Limits, started
     finally:
         if pidfd is not None:
             os.close(pidfd)
+        if own_status:
+            status.close()
 
 
 def _kill(proc: subprocess.Popen) -> None:
@@ -602,14 +609,51 @@ def _kill(proc: subprocess.Popen) -> None:
 
 
 def _vm_peak_kb(pid: int) -> int:
+    """VmPeak of process `pid` [kB] (0: unknown, e.g. the process is gone)."""
+    status = _ProcStatus(pid)
     try:
-        with open(f"/proc/{pid}/status") as f:
-            for line in f:
-                if line.startswith("VmPeak:"):
-                    return int(line.split()[1])
-    except (OSError, ValueError, IndexError):
-        pass
-    return 0
+        return status.kb(b"VmPeak:")
+    finally:
+        status.close()
+
+
+class _ProcStatus:
+    """/proc/<pid>/status of one process, opened once and re-read with pread: the watchdog
+    samples VmPeak every POLL_S, and opening the file by name, decoding it and splitting its
+    ~55 lines cost ~4x the read (~60 against ~15 µs a sample; a point took ~6 samples and a
+    check of VmRSS: ~1.3 ms of the parent's CPU a point, measured with the example sweep).
+    The descriptor stays bound to that process: once it has been reaped, a read fails
+    (ESRCH) instead of reading a new process that got its pid."""
+
+    def __init__(self, pid: int) -> None:
+        try:
+            self.fd: int | None = os.open(f"/proc/{pid}/status", os.O_RDONLY | os.O_CLOEXEC)
+        except OSError:
+            self.fd = None
+
+    def kb(self, field: bytes) -> int:
+        """The value [kB] of `field` (e.g. b"VmPeak:"); 0 when the process is gone, or a
+        zombie (its memory was released: no Vm lines)."""
+        if self.fd is None:
+            return 0
+        try:
+            data = os.pread(self.fd, 16384, 0)  # the whole file (~1.5 kB); 0: from its start
+        except OSError:
+            return 0
+        i = data.find(b"\n" + field)
+        if i < 0:
+            return 0
+        i += 1 + len(field)
+        try:
+            return int(data[i : data.index(b"kB", i)])
+        except ValueError:
+            return 0
+
+    def close(self) -> None:
+        if self.fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(self.fd)
+            self.fd = None
 
 
 def _exit_status(returncode: int) -> str:
@@ -831,6 +875,11 @@ def _serve(folder: Path, parent: int, memory_mb: float, done: int) -> None:
     _die_with_parent(parent)
     _set_memory_limit(memory_mb or None)
     import fmpy.fmi2  # noqa: F401 - what a point's first slave would import
+
+    # what the summary's metrics import on their first use (shift.lowpass_10hz): ~1-2 s of
+    # CPU, which the child's first point paid (a prestarted child: while the other worker's
+    # points ran) instead of the cluster's start-up
+    import scipy.signal  # noqa: F401
 
     # what a point's summary imports
     from camt.orchestration.cosim import slaves
