@@ -893,9 +893,11 @@ def _serve(folder: Path, parent: int, memory_mb: float, done: int) -> None:
     for line in sys.stdin.buffer:
         job = Path(line.decode().strip())
         spec = pickle.loads((job / "job.pkl").read_bytes())
-        os.environ.clear()
-        os.environ.update(spec["environ"])
-        os.environ["TMPDIR"] = tmp  # FMU extractions live as long as the child (slaves)
+        # the parent's environment; TMPDIR: FMU extractions live as long as the child (slaves)
+        environ = dict(spec["environ"], TMPDIR=tmp)
+        if dict(os.environ) != environ:  # set afresh only when it differs from what it is:
+            os.environ.clear()  # clearing and setting ~40 variables cost ~0.3 ms a job
+            os.environ.update(environ)
         tempfile.tempdir = tmp
         with contextlib.suppress(OSError):
             os.chdir(spec["cwd"])
