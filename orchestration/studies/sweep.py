@@ -847,7 +847,10 @@ class FmuFiles:
             # with every child imported (SweepOutcome.startup_s includes them)
             prestart_warm_child(wait_s=WARM_START_WAIT_S)
         else:
-            # a point's imports
+            # a point's imports, as a warm child has them before it says it is ready (scipy.
+            # signal: what shift.lowpass_10hz imports on first use, 1-2 s of CPU)
+            import scipy.signal  # noqa: F401
+
             from camt.orchestration.metrics import shift  # noqa: F401
             from camt.orchestration.running import runner  # noqa: F401
 
