@@ -1,7 +1,8 @@
 """`make fmus`: build CamtPlant.fmu and ShiftController.fmu into fmus/build/.
 
 Both are native FMI 2.0 co-simulation FMUs: the C core of the component (``src/<c>/native``),
-the FMI functions written once (``fmus/native/fmi2_functions.c`` over ``model.h``) and the
+the FMI functions written once (``fmus/native/fmi2_functions.c`` over ``model.h``, with the
+logic it shares with the FMI 3 functions in ``fmus/native/fmu_instance.c``) and the
 component's glue (``fmus/native/<c>_model.c``), compiled into
 ``binaries/linux64/<id>.so`` (-O2 -fPIC, hidden visibility: only the ``fmi2*`` functions are
 exported; linked against libc and libm only). The value-reference table and the
@@ -132,7 +133,10 @@ def _rewrite_model_description(fmu: Path, ports, spec: FmuSpec) -> None:
 NATIVE = FMUS / "native"
 #: the FMI 2 headers (modelica/Reference-FMUs include/, 2-clause BSD) and the generic layer
 FMI_FILES = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-LAYER_FILES = ("fmi2_functions.c", "model.h")
+#: what the FMI 2 and FMI 3 functions share: the model interface and fmu_instance.c/.h (the
+#: logic both standards share, written once)
+SHARED_LAYER_FILES = ("fmu_instance.c", "fmu_instance.h", "model.h")
+LAYER_FILES = ("fmi2_functions.c", *SHARED_LAYER_FILES)
 #: on top of camt.native's flags: export nothing but what the version script names
 FMU_CFLAGS = ("-fvisibility=hidden",)
 VERSION_SCRIPT = "{ global: fmi2*; local: *; };\n"

@@ -3,7 +3,8 @@
 
 The same C core, glue and generated value-reference table as the FMI 2 FMUs of
 :mod:`camt.fmus.build` (whose specs, source collection and flags this reuses), with the FMI 3
-functions written once in ``fmus/native/fmi3_functions.c`` over the same ``model.h``, and
+functions written once in ``fmus/native/fmi3_functions.c`` over the same ``model.h`` and
+``fmu_instance.c`` (what both standards share), and
 the modelDescription generated from the same port declaration
 (:mod:`camt.fmus.model_description_fmi3`). The file names end in ``-fmi3`` so that a user sees
 which is which next to ``CamtPlant.fmu`` (FMI 2); the model identifier (and so the binary's
@@ -35,7 +36,7 @@ from . import build, model_description_fmi3, native_codegen
 
 #: the standard's FMI 3.0.2 headers (modelica/fmi-standard headers/, 2-clause BSD)
 FMI3_FILES = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
-LAYER_FILES = ("fmi3_functions.c", "model.h")
+LAYER_FILES = ("fmi3_functions.c", *build.SHARED_LAYER_FILES)
 VERSION_SCRIPT = "{ global: fmi3*; local: *; };\n"
 #: what the FMU file name adds to the model identifier
 SUFFIX = "-fmi3"

@@ -1,6 +1,9 @@
 /* The FMI 2.0 co-simulation functions, written once for every component of the project over
  * the generic model interface of model.h (the shape of modelica/Reference-FMUs'
- * fmi2Functions.c + cosimulation.c; this is its own code).
+ * fmi2Functions.c; this is its own code). What they share with the FMI 3 functions (the
+ * instance's storage, the checks worded alike, the variable table, the FMU state's image)
+ * is in fmu_instance.c, their cosimulation.c; this file keeps the fmi2* entry points, the
+ * status rules and the state machine of FMI 2.
  *
  * State machine (FMI 2.0.4 §4.2.4): instantiated → initializationMode → stepComplete →
  * terminated, plus error (after any fmi2Error: left only by fmi2Reset or fmi2SetFMUstate)
@@ -28,22 +31,13 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "model.h"
-
-#define TIME_TOLERANCE 1e-9 /* relative to max(1, |t|): round-off of a running sum of h */
-#define STEP_RTOL 1e-9      /* an h within this of the run's first is the same h */
-#define REPR_SIZE 64
-#define LOG_SIZE (2 * CAMT_MESSAGE_SIZE + 512)
+#include "fmu_instance.h" /* what this file shares with fmi3_functions.c */
 
 typedef enum { INSTANTIATED, INITIALIZATION_MODE, STEP_COMPLETE, TERMINATED, ERROR, FATAL } State;
 static const char *const STATE_NAMES[] = {"instantiated", "initializationMode", "stepComplete",
                                           "terminated", "error", "fatal"};
 static const char *const TYPE_NAMES[] = {"a Real", "an Integer", "a Boolean", "a String"};
 #define STRING_TYPE 3
-
-static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
-                                         "logStatusFatal", "logAll"};
-#define N_CATEGORIES ((int)(sizeof CATEGORIES / sizeof CATEGORIES[0]))
 
 /* The bookkeeping an FMU state saves besides the core's state (POD). */
 typedef struct {
@@ -53,52 +47,19 @@ typedef struct {
 } Books;
 
 typedef struct {
-    const CamtModelClass *cls;
+    FmuData d; /* the model's storage */
     fmi2CallbackFunctions cb;
-    char *name;
     int logging_on;
     Books b;
-    double *inputs;  /* n_inputs */
-    double *outputs; /* n_outputs: the values a get returns */
-    void *params;    /* the parameter block */
-    void *model;     /* the core */
-    void *scratch;   /* state_size bytes: the core state for save/restore */
-    char message[CAMT_MESSAGE_SIZE];
 } Instance;
 
 /* ------------------------------------------------------------------ messages */
-
-/* Python's repr of a float (shortest round trip, "0.0", "1e-05", "nan", "inf"), so that
- * messages read as the Python implementation's did. */
-static void repr(double x, char out[REPR_SIZE]) {
-    if (isnan(x)) { strcpy(out, "nan"); return; }
-    if (isinf(x)) { strcpy(out, x > 0 ? "inf" : "-inf"); return; }
-    if (x == 0.0) { strcpy(out, signbit(x) ? "-0.0" : "0.0"); return; }
-    int p;
-    char e[32];
-    for (p = 1; p <= 17; p++) {
-        snprintf(e, sizeof e, "%.*e", p - 1, x);
-        if (strtod(e, NULL) == x) break;
-    }
-    int exponent = atoi(strchr(e, 'e') + 1);
-    if (exponent >= -5 + 1 && exponent < 16) {
-        int decimals = p - 1 - exponent;
-        snprintf(out, REPR_SIZE, "%.*f", decimals > 0 ? decimals : 0, x);
-        if (!strchr(out, '.')) strcat(out, ".0");
-    } else {
-        char *mark = strchr(e, 'e');
-        int sign = exponent < 0;
-        int mag = sign ? -exponent : exponent;
-        *mark = '\0';
-        snprintf(out, REPR_SIZE, "%.30se%c%02d", e, sign ? '-' : '+', mag);
-    }
-}
 
 /* Warning, Error and Fatal are always reported; OK and Discard messages only with logging on
  * (FMI 2.0.4 §2.1.3: with loggingOn = fmi2False the logger "should not" show them). */
 static void emit(Instance *inst, fmi2Status status, const char *category, const char *text) {
     if ((status == fmi2OK || status == fmi2Discard) && !inst->logging_on) return;
-    if (inst->cb.logger) inst->cb.logger(inst->cb.componentEnvironment, inst->name, status,
+    if (inst->cb.logger) inst->cb.logger(inst->cb.componentEnvironment, inst->d.name, status,
                                          category, "%s", text);
 }
 
@@ -172,24 +133,11 @@ static void release(const fmi2CallbackFunctions *cb, void *p) {
 }
 
 static void start_values(Instance *inst) {
-    const CamtModelClass *cls = inst->cls;
     memset(&inst->b, 0, sizeof inst->b);
-    memset(inst->model, 0, cls->model_size);
-    memset(inst->params, 0, cls->params_size);
-    cls->default_params(inst->params);
-    for (int vr = 0; vr < cls->n_variables; vr++) {
-        const CamtVariable *v = &cls->variables[vr];
-        if (v->causality == CAMT_INPUT) inst->inputs[v->index] = v->start;
-        else if (v->causality == CAMT_OUTPUT) inst->outputs[v->index] = v->start;
-        else if (v->storage == CAMT_STORE_DOUBLE)
-            *(double *)((char *)inst->params + v->offset) = v->start;
-        else if (v->storage == CAMT_STORE_INT)
-            *(int *)((char *)inst->params + v->offset) = (int)v->start;
-    }
+    fmu_start_values(&inst->d);
     inst->b.state = INSTANTIATED;
 }
 
-static size_t round_up(size_t n) { return (n + 15) & ~(size_t)15; }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation,
@@ -204,25 +152,14 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!instanceName || !instanceName[0]) problem = "instanceName must be a non-empty string";
     else if (fmuType != fmi2CoSimulation)
         problem = "this FMU implements co-simulation only (fmuType must be fmi2CoSimulation)";
-    else if (!fmuGUID || strcmp(fmuGUID, cls->guid) != 0) {
-        snprintf(text, sizeof text,
-                 "fmuGUID %.100s%s%s does not match this FMU's %s (a modelDescription.xml of "
-                 "another build?)", fmuGUID ? "'" : "", fmuGUID ? fmuGUID : "NULL",
-                 fmuGUID ? "'" : "", cls->guid);
-        problem = text;
-    }
+    else problem = fmu_token_problem(cls, "fmuGUID", fmuGUID, text, sizeof text);
     if (problem) {
         if (functions->logger)
             functions->logger(functions->componentEnvironment, instanceName ? instanceName : "",
                               fmi2Error, "logStatusError", "fmi2Instantiate: %s", problem);
         return NULL;
     }
-    size_t name_size = strlen(instanceName) + 1;
-    size_t sizes[] = {sizeof(Instance), sizeof(double) * (size_t)(cls->n_inputs ? cls->n_inputs : 1),
-                      sizeof(double) * (size_t)(cls->n_outputs ? cls->n_outputs : 1),
-                      cls->params_size, cls->model_size, cls->state_size, name_size};
-    size_t total = 0;
-    for (size_t k = 0; k < sizeof sizes / sizeof sizes[0]; k++) total += round_up(sizes[k]);
+    size_t total = fmu_instance_bytes(cls, sizeof(Instance), instanceName);
     char *block = alloc(functions, total);
     if (!block) {
         if (functions->logger)
@@ -232,15 +169,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     memset(block, 0, total);
     Instance *inst = (Instance *)block;
-    char *p = block + round_up(sizes[0]);
-    inst->inputs = (double *)p, p += round_up(sizes[1]);
-    inst->outputs = (double *)p, p += round_up(sizes[2]);
-    inst->params = p, p += round_up(sizes[3]);
-    inst->model = p, p += round_up(sizes[4]);
-    inst->scratch = p, p += round_up(sizes[5]);
-    inst->name = p;
-    memcpy(inst->name, instanceName, name_size);
-    inst->cls = cls;
+    fmu_instance_layout(&inst->d, block, sizeof(Instance), cls, instanceName);
     inst->cb = *functions;
     inst->logging_on = loggingOn != fmi2False;
     start_values(inst);
@@ -262,15 +191,9 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     INSTANCE(0);
     const char *call = "fmi2SetDebugLogging";
     if (nCategories > 0 && !categories) return refuse(inst, call, "categories is NULL");
-    for (size_t k = 0; k < nCategories; k++) {
-        int known = 0;
-        for (int j = 0; j < N_CATEGORIES; j++)
-            known |= categories[k] && strcmp(categories[k], CATEGORIES[j]) == 0;
-        if (!known)
-            return refuse(inst, call, "'%.200s' is not a log category of this FMU (its "
-                          "categories: logStatusWarning, logStatusDiscard, logStatusError, "
-                          "logStatusFatal, logAll)", categories[k] ? categories[k] : "NULL");
-    }
+    for (size_t k = 0; k < nCategories; k++)
+        if (fmu_log_category(categories[k]) < 0)
+            return refuse(inst, call, UNKNOWN_CATEGORY, categories[k] ? categories[k] : "NULL");
     inst->logging_on = loggingOn != fmi2False;
     return fmi2OK;
 }
@@ -282,22 +205,12 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     INSTANCE(0);
     const char *call = "fmi2SetupExperiment";
-    char a[REPR_SIZE], b[REPR_SIZE];
     if (inst->b.state != INSTANTIATED)
         return refuse(inst, call, "allowed only in state instantiated, before initialization");
-    if (!isfinite(startTime)) {
-        repr(startTime, a);
-        return refuse(inst, call, "startTime = %s s is not a finite number", a);
-    }
-    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)) {
-        repr(stopTime, a), repr(startTime, b);
-        return refuse(inst, call, "stopTime = %s s is not a finite number >= startTime = %s s",
-                      a, b);
-    }
-    if (toleranceDefined && !(isfinite(tolerance) && tolerance > 0.0)) {
-        repr(tolerance, a);
-        return refuse(inst, call, "tolerance = %s is not a finite number > 0", a);
-    }
+    char why[300];
+    if (fmu_experiment_problem(toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime,
+                               why, sizeof why))
+        return refuse(inst, call, "%s", why);
     inst->b.start_time = startTime;
     inst->b.has_stop = stopTimeDefined != fmi2False;
     inst->b.stop_time = stopTimeDefined ? stopTime : 0.0;
@@ -320,25 +233,17 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
  * InitialUnknowns): what masters with an initialization pass read. A model that cannot be
  * built yet keeps its outputs; the error, if it stays, is exitInitializationMode's. */
 static void initial_outputs(Instance *inst) {
-    const CamtModelClass *cls = inst->cls;
     inst->b.outputs_dirty = 0;
-    if (cls->setup(inst->model, inst->params, inst->inputs, inst->b.start_time, 0,
-                   inst->message) == CAMT_OK) {
-        memcpy(inst->outputs, cls->outputs(inst->model), sizeof(double) * (size_t)cls->n_outputs);
-        inst->b.model_ready = 1;
-    }
+    if (fmu_setup_outputs(&inst->d, inst->b.start_time) == CAMT_OK) inst->b.model_ready = 1;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     INSTANCE(0);
-    const CamtModelClass *cls = inst->cls;
     if (inst->b.state != INITIALIZATION_MODE)
         return refuse(inst, "fmi2ExitInitializationMode", "allowed only in state initializationMode");
     inst->b.model_ready = 0;
-    if (cls->setup(inst->model, inst->params, inst->inputs, inst->b.start_time, 0,
-                   inst->message) != CAMT_OK)
-        return fail(inst, "fmi2ExitInitializationMode: initialization failed: %s", inst->message);
-    memcpy(inst->outputs, cls->outputs(inst->model), sizeof(double) * (size_t)cls->n_outputs);
+    if (fmu_setup_outputs(&inst->d, inst->b.start_time) != CAMT_OK)
+        return fail(inst, "fmi2ExitInitializationMode: initialization failed: %s", inst->d.message);
     inst->b.model_ready = 1;
     inst->b.outputs_dirty = 0;
     inst->b.time = inst->b.start_time;
@@ -368,29 +273,9 @@ static int readable(const Instance *inst) {
     return s == INITIALIZATION_MODE || s == STEP_COMPLETE || s == TERMINATED || s == ERROR;
 }
 
-static double value_of(const Instance *inst, const CamtVariable *v) {
-    if (v->causality == CAMT_INPUT) return inst->inputs[v->index];
-    if (v->causality == CAMT_OUTPUT) return inst->outputs[v->index];
-    if (v->storage == CAMT_STORE_DOUBLE) return *(const double *)((const char *)inst->params + v->offset);
-    return (double)*(const int *)((const char *)inst->params + v->offset);
-}
-
-/* What a refused get returns for a value reference it cannot read: NaN / 0 / false / "". */
-static const CamtVariable *lookup(const Instance *inst, fmi2ValueReference vr, int type) {
-    if (vr >= (fmi2ValueReference)inst->cls->n_variables) return NULL;
-    const CamtVariable *v = &inst->cls->variables[vr];
-    return v->type == type ? v : NULL;
-}
-
 static void describe_bad_vr(const Instance *inst, fmi2ValueReference vr, int type, char *out,
                             size_t n) {
-    if (vr >= (fmi2ValueReference)inst->cls->n_variables) {
-        snprintf(out, n, "value reference %u is not a variable of this FMU", (unsigned)vr);
-        return;
-    }
-    const CamtVariable *v = &inst->cls->variables[vr];
-    snprintf(out, n, "variable '%s' (vr %u) is %s, not %s", v->name, (unsigned)vr,
-             TYPE_NAMES[v->type], TYPE_NAMES[type]);
+    fmu_describe_bad_vr(&inst->d, vr, TYPE_NAMES, TYPE_NAMES[type], out, n);
 }
 
 /* A get that cannot be done is refused; it still returns what it can read, and NaN / 0 /
@@ -404,9 +289,9 @@ static void describe_bad_vr(const Instance *inst, fmi2ValueReference vr, int typ
         initial_outputs(inst);                                                                \
     size_t bad = nvr;                                                                         \
     for (size_t k = 0; k < nvr; k++) {                                                        \
-        const CamtVariable *v = lookup(inst, vr[k], TYPE);                                    \
+        const CamtVariable *v = fmu_lookup(&inst->d, vr[k], TYPE);                            \
         if (v) {                                                                              \
-            double x = value_of(inst, v);                                                     \
+            double x = fmu_value_of(&inst->d, v);                                             \
             value[k] = CONVERT(x);                                                            \
         } else {                                                                              \
             value[k] = FILL;                                                                  \
@@ -456,29 +341,6 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     return fmi2OK;
 }
 
-/* Whether variable v may be set now; if not, why (into `why`). */
-static int settable(const Instance *inst, const CamtVariable *v, fmi2ValueReference vr,
-                    char *why, size_t n) {
-    State s = (State)inst->b.state;
-    if (v->causality == CAMT_OUTPUT) {
-        snprintf(why, n, "variable '%s' (vr %u) is an output: outputs are computed by the FMU",
-                 v->name, (unsigned)vr);
-        return 0;
-    }
-    if (v->causality == CAMT_INPUT || v->variability == CAMT_TUNABLE) return 1;
-    if (s == INSTANTIATED || s == INITIALIZATION_MODE) return 1;
-    snprintf(why, n, "variable '%s' (vr %u) is a fixed parameter and can only be set in "
-             "instantiated or initializationMode, before fmi2ExitInitializationMode", v->name,
-             (unsigned)vr);
-    return 0;
-}
-
-static void store(Instance *inst, const CamtVariable *v, double x) {
-    if (v->causality == CAMT_INPUT) inst->inputs[v->index] = x;
-    else if (v->storage == CAMT_STORE_DOUBLE) *(double *)((char *)inst->params + v->offset) = x;
-    else *(int *)((char *)inst->params + v->offset) = (int)x;
-}
-
 /* All or nothing: every value reference is checked before any value is written. */
 #define SET_VALUES(TYPE, CALL, CONVERT)                                                       \
     INSTANCE(0);                                                                              \
@@ -489,15 +351,17 @@ static void store(Instance *inst, const CamtVariable *v, double x) {
         return refuse(inst, CALL, "%s is NULL with nvr = %zu", !vr ? "vr" : "value", nvr);    \
     char why[400];                                                                            \
     for (size_t k = 0; k < nvr; k++) {                                                        \
-        const CamtVariable *v = lookup(inst, vr[k], TYPE);                                    \
+        const CamtVariable *v = fmu_lookup(&inst->d, vr[k], TYPE);                            \
         if (!v) {                                                                             \
             describe_bad_vr(inst, vr[k], TYPE, why, sizeof why);                              \
             return refuse(inst, CALL, "%s", why);                                             \
         }                                                                                     \
-        if (!settable(inst, v, vr[k], why, sizeof why)) return refuse(inst, CALL, "%s", why); \
+        if (!fmu_settable(v, vr[k], s == INSTANTIATED || s == INITIALIZATION_MODE,            \
+                          "fmi2ExitInitializationMode", why, sizeof why))                     \
+            return refuse(inst, CALL, "%s", why);                                             \
     }                                                                                         \
     for (size_t k = 0; k < nvr; k++)                                                          \
-        store(inst, &inst->cls->variables[vr[k]], CONVERT(value[k]));                         \
+        fmu_store(&inst->d, &inst->d.cls->variables[vr[k]], CONVERT(value[k]));               \
     if (nvr > 0 && s == INITIALIZATION_MODE) inst->b.outputs_dirty = 1;                       \
     return fmi2OK
 
@@ -542,7 +406,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     INSTANCE(0);
-    const CamtModelClass *cls = inst->cls;
+    const CamtModelClass *cls = inst->d.cls;
     (void)noSetFMUStatePriorToCurrentPoint;
     char a[REPR_SIZE], b[REPR_SIZE];
     if (inst->b.state != STEP_COMPLETE) {
@@ -558,47 +422,45 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
     char text[CAMT_MESSAGE_SIZE + 200];
     double last = inst->b.time;
     if (!(isfinite(h) && h > 0.0)) {
-        repr(h, b);
+        fmu_repr(h, b);
         snprintf(text, sizeof text, "communication step size h = %s s must be finite and > 0", b);
         why = text;
     } else if (!isfinite(t)) {
-        repr(t, a);
+        fmu_repr(t, a);
         snprintf(text, sizeof text, "communication point t = %s s is not finite", a);
         why = text;
-    } else if (fabs(t - last) > TIME_TOLERANCE * fmax(1.0, fabs(last))) {
-        repr(t, a), repr(last, b);
+    } else if (!fmu_continues(t, last)) {
+        fmu_repr(t, a), fmu_repr(last, b);
         snprintf(text, sizeof text, "communication point t = %s s does not continue from the "
                  "last one, t = %s s", a, b);
         why = text;
-    } else if (inst->b.has_stop &&
-               t + h > inst->b.stop_time + TIME_TOLERANCE * fmax(1.0, fabs(inst->b.stop_time))) {
+    } else if (fmu_past_stop(inst->b.has_stop, inst->b.stop_time, t + h)) {
         char e[REPR_SIZE];
-        repr(t + h, b), repr(inst->b.stop_time, e);
+        fmu_repr(t + h, b), fmu_repr(inst->b.stop_time, e);
         snprintf(text, sizeof text, "step to t = %s s goes past the stop time %s s", b, e);
         why = text;
-    } else if (!cls->variable_step && inst->b.has_h && h != inst->b.h &&
-               fabs(h - inst->b.h) > STEP_RTOL * inst->b.h) {
+    } else if (fmu_h_differs(cls, inst->b.has_h, inst->b.h, h)) {
         char e[REPR_SIZE];
-        repr(h, b), repr(inst->b.h, e);
+        fmu_repr(h, b), fmu_repr(inst->b.h, e);
         snprintf(text, sizeof text, "communication step size h = %s s differs from this run's "
                  "h = %s s: %s runs at one communication step size (its loops are discretized "
                  "at h; canHandleVariableCommunicationStepSize = false)", b, e,
                  cls->model_identifier);
         why = text;
-    } else if (cls->do_step(inst->model, t, h, inst->inputs, inst->message) != CAMT_OK) {
-        why = inst->message;
+    } else if (cls->do_step(inst->d.model, t, h, inst->d.inputs, inst->d.message) != CAMT_OK) {
+        why = inst->d.message;
     }
     if (why) {
-        repr(t, a);
+        fmu_repr(t, a);
         log_status(inst, fmi2Discard, "fmi2DoStep at t = %s s rejected: %s", a, why);
         return fmi2Discard;
     }
-    memcpy(inst->outputs, cls->outputs(inst->model), sizeof(double) * (size_t)cls->n_outputs);
+    memcpy(inst->d.outputs, cls->outputs(inst->d.model), sizeof(double) * (size_t)cls->n_outputs);
     inst->b.time = t + h;
     if (!inst->b.has_h) inst->b.h = h, inst->b.has_h = 1;
-    const char *warning = cls->warning ? cls->warning(inst->model) : NULL;
+    const char *warning = cls->warning ? cls->warning(inst->d.model) : NULL;
     if (warning && warning[0]) {
-        repr(t, a);
+        fmu_repr(t, a);
         log_status(inst, fmi2Warning, "fmi2DoStep at t = %s s: %s", a, warning);
         return fmi2Warning;
     }
@@ -688,126 +550,52 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 }
 
 /* ------------------------------------------------------------------ FMU state
- * An FMU state is its own serialized image: a versioned header (magic, format version, byte
- * order mark, GUID, the size of each section), the bookkeeping, inputs, outputs, the parameter
- * block and the core's state. fmi2GetFMUstate writes it into memory from the host's
- * allocator; fmi2SerializeFMUstate copies it; fmi2DeSerializeFMUstate checks a blob and copies
- * it into a new FMU state; fmi2SetFMUstate checks and applies it. */
+ * The image of fmu_instance.h with this file's bookkeeping. fmi2GetFMUstate writes it into
+ * memory from the host's allocator; fmi2SerializeFMUstate copies it; fmi2DeSerializeFMUstate
+ * checks a blob and copies it into a new FMU state; fmi2SetFMUstate checks and applies it. */
 
-#define STATE_MAGIC "CAMTFMU\x01"
-#define STATE_VERSION 1u
-#define BYTE_ORDER_MARK 0x01020304u
-
-typedef struct {
-    char magic[8];
-    uint32_t version, byte_order;
-    char guid[64];
-    uint64_t books, inputs, outputs, params, core, total;
-} StateHeader;
-
-static size_t state_bytes(const CamtModelClass *cls) {
-    return sizeof(StateHeader) + sizeof(Books) + sizeof(double) * (size_t)cls->n_inputs +
-           sizeof(double) * (size_t)cls->n_outputs + cls->params_size + cls->state_size;
-}
-
-static void expected_header(const CamtModelClass *cls, StateHeader *h) {
-    memset(h, 0, sizeof *h);
-    memcpy(h->magic, STATE_MAGIC, 8);
-    h->version = STATE_VERSION;
-    h->byte_order = BYTE_ORDER_MARK;
-    snprintf(h->guid, sizeof h->guid, "%s", cls->guid);
-    h->books = sizeof(Books);
-    h->inputs = sizeof(double) * (uint64_t)cls->n_inputs;
-    h->outputs = sizeof(double) * (uint64_t)cls->n_outputs;
-    h->params = cls->params_size;
-    h->core = cls->state_size;
-    h->total = state_bytes(cls);
-}
-
-/* Why `blob` (of `size` bytes) is not a state of this FMU, or NULL. */
-static const char *state_problem(const CamtModelClass *cls, const char *blob, size_t size) {
-    StateHeader want, got;
-    expected_header(cls, &want);
-    if (size < sizeof got) return "the FMU state is too short to be a state of this FMU";
-    memcpy(&got, blob, sizeof got);
-    if (memcmp(got.magic, want.magic, 8) != 0) return "not an FMU state of this project's FMUs";
-    if (got.version != want.version) return "the FMU state was saved by another format version";
-    if (got.byte_order != want.byte_order) return "the FMU state was saved on another platform";
-    if (memcmp(got.guid, want.guid, sizeof got.guid) != 0)
-        return "the FMU state belongs to another FMU (its GUID differs)";
-    if (memcmp(&got, &want, sizeof got) != 0 || size != want.total)
-        return "the FMU state's layout differs from this FMU's";
+static int books_valid(const void *books) {
     Books b;
-    memcpy(&b, blob + sizeof got, sizeof b);
-    if (b.state < INSTANTIATED || b.state > ERROR || !memchr(b.failed, 0, sizeof b.failed))
-        return "the FMU state is corrupt";
-    return NULL;
+    memcpy(&b, books, sizeof b);
+    return b.state >= INSTANTIATED && b.state <= ERROR && memchr(b.failed, 0, sizeof b.failed);
 }
 
-static void write_state(const Instance *inst, char *blob) {
-    const CamtModelClass *cls = inst->cls;
-    StateHeader h;
-    expected_header(cls, &h);
-    char *p = blob;
-    memcpy(p, &h, sizeof h), p += sizeof h;
-    memcpy(p, &inst->b, sizeof inst->b), p += sizeof inst->b;
-    memcpy(p, inst->inputs, h.inputs), p += h.inputs;
-    memcpy(p, inst->outputs, h.outputs), p += h.outputs;
-    memcpy(p, inst->params, h.params), p += h.params;
-    if (inst->b.model_ready) cls->save(inst->model, p);
-    else memset(p, 0, h.core);
-}
+static const FmuStateFormat FORMAT = {"CAMTFMU\x01", sizeof(Books),
+                                      "not an FMU state of this project's FMUs",
+                                      "the FMU state belongs to another FMU (its GUID differs)",
+                                      books_valid};
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     INSTANCE(0);
     if (!FMUstate) return refuse(inst, "fmi2GetFMUstate", "FMUstate is NULL");
-    size_t n = state_bytes(inst->cls);
+    size_t n = fmu_state_bytes(&FORMAT, inst->d.cls);
     char *blob = *FMUstate;
-    if (blob && state_problem(inst->cls, blob, n)) blob = NULL; /* not ours: a new one */
+    if (blob && fmu_state_problem(&FORMAT, inst->d.cls, blob, n))
+        blob = NULL; /* not ours: a new one */
     if (!blob) {
         blob = alloc(&inst->cb, n);
         if (!blob) return fatal(inst, "fmi2GetFMUstate", "no memory for the FMU state");
     }
-    write_state(inst, blob);
+    fmu_state_write(&FORMAT, &inst->d, &inst->b, inst->b.model_ready, blob);
     *FMUstate = blob;
-    return fmi2OK;
-}
-
-static fmi2Status apply_state(Instance *inst, const char *blob, const char *call) {
-    const CamtModelClass *cls = inst->cls;
-    const char *problem = state_problem(cls, blob, state_bytes(cls));
-    if (problem) return refuse(inst, call, "%s", problem);
-    const char *p = blob + sizeof(StateHeader);
-    Books b;
-    memcpy(&b, p, sizeof b), p += sizeof b;
-    const char *inputs = p;
-    p += sizeof(double) * (size_t)cls->n_inputs;
-    const char *outputs = p;
-    p += sizeof(double) * (size_t)cls->n_outputs;
-    const char *params = p;
-    p += cls->params_size;
-    if (b.model_ready) {
-        /* the model is rebuilt from the saved parameters, then given the saved state */
-        if (cls->setup(inst->model, params, (const double *)inputs, b.start_time, 1,
-                       inst->message) != CAMT_OK ||
-            cls->restore(inst->model, p, inst->message) != CAMT_OK) {
-            inst->b.model_ready = 0;
-            return fail(inst, "%s: the saved state could not be restored: %s", call, inst->message);
-        }
-    } else {
-        memset(inst->model, 0, cls->model_size);
-    }
-    memcpy(inst->inputs, inputs, sizeof(double) * (size_t)cls->n_inputs);
-    memcpy(inst->outputs, outputs, sizeof(double) * (size_t)cls->n_outputs);
-    memcpy(inst->params, params, cls->params_size);
-    inst->b = b;
     return fmi2OK;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     INSTANCE(0);
-    if (!FMUstate) return refuse(inst, "fmi2SetFMUstate", "FMUstate is NULL");
-    return apply_state(inst, FMUstate, "fmi2SetFMUstate");
+    const char *call = "fmi2SetFMUstate";
+    if (!FMUstate) return refuse(inst, call, "FMUstate is NULL");
+    const CamtModelClass *cls = inst->d.cls;
+    const char *problem = fmu_state_problem(&FORMAT, cls, FMUstate, fmu_state_bytes(&FORMAT, cls));
+    if (problem) return refuse(inst, call, "%s", problem);
+    Books b;
+    memcpy(&b, fmu_state_books(FMUstate), sizeof b);
+    if (fmu_state_restore(&FORMAT, &inst->d, FMUstate, b.model_ready, b.start_time) != CAMT_OK) {
+        inst->b.model_ready = 0;
+        return fail(inst, "%s: the saved state could not be restored: %s", call, inst->d.message);
+    }
+    inst->b = b;
+    return fmi2OK;
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
@@ -822,8 +610,8 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
     INSTANCE(0);
     const char *call = "fmi2SerializedFMUstateSize";
     if (!FMUstate || !size) return refuse(inst, call, "%s is NULL", !FMUstate ? "FMUstate" : "size");
-    size_t n = state_bytes(inst->cls);
-    const char *problem = state_problem(inst->cls, FMUstate, n);
+    size_t n = fmu_state_bytes(&FORMAT, inst->d.cls);
+    const char *problem = fmu_state_problem(&FORMAT, inst->d.cls, FMUstate, n);
     if (problem) return refuse(inst, call, "%s", problem);
     *size = n;
     return fmi2OK;
@@ -835,13 +623,10 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
     const char *call = "fmi2SerializeFMUstate";
     if (!FMUstate || !serializedState)
         return refuse(inst, call, "%s is NULL", !FMUstate ? "FMUstate" : "serializedState");
-    size_t n = state_bytes(inst->cls);
-    const char *problem = state_problem(inst->cls, FMUstate, n);
+    char why[200];
+    const char *problem = fmu_state_serialize(&FORMAT, inst->d.cls, FMUstate, serializedState,
+                                              size, why, sizeof why);
     if (problem) return refuse(inst, call, "%s", problem);
-    if (size < n)
-        return refuse(inst, call, "size = %zu bytes is less than the serialized size, %zu bytes",
-                      size, n);
-    memcpy(serializedState, FMUstate, n);
     return fmi2OK;
 }
 
@@ -851,8 +636,8 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     const char *call = "fmi2DeSerializeFMUstate";
     if (!serializedState || !FMUstate)
         return refuse(inst, call, "%s is NULL", !serializedState ? "serializedState" : "FMUstate");
-    size_t n = state_bytes(inst->cls);
-    const char *problem = state_problem(inst->cls, serializedState, size);
+    size_t n = fmu_state_bytes(&FORMAT, inst->d.cls);
+    const char *problem = fmu_state_problem(&FORMAT, inst->d.cls, serializedState, size);
     if (problem) return refuse(inst, call, "%s", problem);
     char *blob = alloc(&inst->cb, n);
     if (!blob) return fatal(inst, call, "no memory for the FMU state");

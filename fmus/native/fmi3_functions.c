@@ -1,7 +1,9 @@
 /* The FMI 3.0 co-simulation functions, written once for every component of the project over
  * the generic model interface of model.h — the same model, glue and generated tables as
  * fmi2_functions.c (the shape of modelica/Reference-FMUs' fmi3Functions.c beside their
- * fmi2Functions.c; this is its own code).
+ * fmi2Functions.c; this is its own code). What the two share is in fmu_instance.c (their
+ * cosimulation.c); this file keeps the fmi3* entry points, the status rules, the state
+ * machine, early return and event mode of FMI 3.
  *
  * Variables: the value reference of a port is its row in the generated table (the same as
  * in the FMI 2 FMU); FMI 3 wants one independent variable, `time`, which gets the value
@@ -50,12 +52,7 @@
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "model.h"
-
-#define TIME_TOLERANCE 1e-9 /* relative to max(1, |t|): round-off of a running sum of h */
-#define STEP_RTOL 1e-9      /* an h within this of the run's first is the same h */
-#define REPR_SIZE 64
-#define LOG_SIZE (2 * CAMT_MESSAGE_SIZE + 512)
+#include "fmu_instance.h" /* what this file shares with fmi2_functions.c */
 
 /* EVENT_MODE is last so that the codes of the other states in a saved FMU state are those
  * of the first format */
@@ -65,9 +62,6 @@ static const char *const STATE_NAMES[] = {"instantiated", "initializationMode", 
 /* The FMI 3 type of each CamtVarType, and the names of the types no variable has. */
 static const char *const TYPE_NAMES[] = {"a Float64", "an Int32", "a Boolean"};
 
-static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
-                                         "logStatusFatal", "logAll"};
-#define N_CATEGORIES ((int)(sizeof CATEGORIES / sizeof CATEGORIES[0]))
 #define ALL_CATEGORIES ((1u << N_CATEGORIES) - 1u)
 /* the category of a message of each status (OK messages are logAll's) */
 static const int STATUS_CATEGORY[] = {4, 0, 1, 2, 3};
@@ -80,48 +74,16 @@ typedef struct {
 } Books;
 
 typedef struct {
-    const CamtModelClass *cls;
+    FmuData d; /* the model's storage */
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
-    char *name;
     int logging_on;
     int event_mode_used, early_return_allowed; /* fmi3InstantiateCoSimulation's */
-    unsigned categories; /* bit k: CATEGORIES[k] enabled */
+    unsigned categories; /* bit k: FMU_CATEGORIES[k] enabled */
     Books b;
-    double *inputs;  /* n_inputs */
-    double *outputs; /* n_outputs: the values a get returns */
-    void *params;    /* the parameter block */
-    void *model;     /* the core */
-    char message[CAMT_MESSAGE_SIZE];
 } Instance;
 
 /* ------------------------------------------------------------------ messages */
-
-/* Python's repr of a float (shortest round trip, "0.0", "1e-05", "nan", "inf"), so that
- * messages read as the FMI 2 FMU's and the Python implementation's do. */
-static void repr(double x, char out[REPR_SIZE]) {
-    if (isnan(x)) { strcpy(out, "nan"); return; }
-    if (isinf(x)) { strcpy(out, x > 0 ? "inf" : "-inf"); return; }
-    if (x == 0.0) { strcpy(out, signbit(x) ? "-0.0" : "0.0"); return; }
-    int p;
-    char e[32];
-    for (p = 1; p <= 17; p++) {
-        snprintf(e, sizeof e, "%.*e", p - 1, x);
-        if (strtod(e, NULL) == x) break;
-    }
-    int exponent = atoi(strchr(e, 'e') + 1);
-    if (exponent >= -5 + 1 && exponent < 16) {
-        int decimals = p - 1 - exponent;
-        snprintf(out, REPR_SIZE, "%.*f", decimals > 0 ? decimals : 0, x);
-        if (!strchr(out, '.')) strcat(out, ".0");
-    } else {
-        char *mark = strchr(e, 'e');
-        int sign = exponent < 0;
-        int mag = sign ? -exponent : exponent;
-        *mark = '\0';
-        snprintf(out, REPR_SIZE, "%.30se%c%02d", e, sign ? '-' : '+', mag);
-    }
-}
 
 static void log_status(Instance *inst, fmi3Status status, const char *fmt, ...) {
     int category = STATUS_CATEGORY[status <= fmi3Fatal ? status : 0];
@@ -132,7 +94,7 @@ static void log_status(Instance *inst, fmi3Status status, const char *fmt, ...) 
     va_start(ap, fmt);
     vsnprintf(text, sizeof text, fmt, ap);
     va_end(ap);
-    inst->log(inst->env, status, CATEGORIES[category], text);
+    inst->log(inst->env, status, FMU_CATEGORIES[category], text);
 }
 
 /* The error an instance is terminated by: remembered for the calls refused after it. */
@@ -182,24 +144,10 @@ static fmi3Status fatal(Instance *inst, const char *call, const char *what) {
 /* ------------------------------------------------------------------ instance */
 
 static void start_values(Instance *inst) {
-    const CamtModelClass *cls = inst->cls;
     memset(&inst->b, 0, sizeof inst->b);
-    memset(inst->model, 0, cls->model_size);
-    memset(inst->params, 0, cls->params_size);
-    cls->default_params(inst->params);
-    for (int vr = 0; vr < cls->n_variables; vr++) {
-        const CamtVariable *v = &cls->variables[vr];
-        if (v->causality == CAMT_INPUT) inst->inputs[v->index] = v->start;
-        else if (v->causality == CAMT_OUTPUT) inst->outputs[v->index] = v->start;
-        else if (v->storage == CAMT_STORE_DOUBLE)
-            *(double *)((char *)inst->params + v->offset) = v->start;
-        else if (v->storage == CAMT_STORE_INT)
-            *(int *)((char *)inst->params + v->offset) = (int)v->start;
-    }
+    fmu_start_values(&inst->d);
     inst->b.state = INSTANTIATED;
 }
-
-static size_t round_up(size_t n) { return (n + 15) & ~(size_t)15; }
 
 /* instantiation failed: say why to the logger, if any (FMI 3.0 fmi3Instantiate) */
 static fmi3Instance no_instance(fmi3LogMessageCallback log, fmi3InstanceEnvironment env,
@@ -227,39 +175,21 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     char text[512];
     const char *problem = NULL;
     if (!instanceName || !instanceName[0]) problem = "instanceName must be a non-empty string";
-    else if (!instantiationToken || strcmp(instantiationToken, cls->guid) != 0) {
-        snprintf(text, sizeof text,
-                 "instantiationToken %.100s%s%s does not match this FMU's %s (a "
-                 "modelDescription.xml of another build?)", instantiationToken ? "'" : "",
-                 instantiationToken ? instantiationToken : "NULL", instantiationToken ? "'" : "",
-                 cls->guid);
+    else if (fmu_token_problem(cls, "instantiationToken", instantiationToken, text, sizeof text))
         problem = text;
-    } else if (eventModeUsed && !cls->do_step_to_event)
+    else if (eventModeUsed && !cls->do_step_to_event)
         problem = "eventModeUsed must be false: " NO_EVENT_MODE;
     else if (nRequiredIntermediateVariables > 0)
         problem = "requiredIntermediateVariables must be empty: providesIntermediateUpdate is "
                   "false";
     if (problem) return no_instance(logMessage, instanceEnvironment, fmi3Error, call, problem);
-    size_t name_size = strlen(instanceName) + 1;
-    size_t sizes[] = {sizeof(Instance),
-                      sizeof(double) * (size_t)(cls->n_inputs ? cls->n_inputs : 1),
-                      sizeof(double) * (size_t)(cls->n_outputs ? cls->n_outputs : 1),
-                      cls->params_size, cls->model_size, name_size};
-    size_t total = 0;
-    for (size_t k = 0; k < sizeof sizes / sizeof sizes[0]; k++) total += round_up(sizes[k]);
+    size_t total = fmu_instance_bytes(cls, sizeof(Instance), instanceName);
     /* FMI 3 has no memory callbacks: the FMU's own allocator, one block per instance */
     char *block = calloc(1, total);
     if (!block)
         return no_instance(logMessage, instanceEnvironment, fmi3Fatal, call, "out of memory");
     Instance *inst = (Instance *)block;
-    char *p = block + round_up(sizes[0]);
-    inst->inputs = (double *)p, p += round_up(sizes[1]);
-    inst->outputs = (double *)p, p += round_up(sizes[2]);
-    inst->params = p, p += round_up(sizes[3]);
-    inst->model = p, p += round_up(sizes[4]);
-    inst->name = p;
-    memcpy(inst->name, instanceName, name_size);
-    inst->cls = cls;
+    fmu_instance_layout(&inst->d, block, sizeof(Instance), cls, instanceName);
     inst->env = instanceEnvironment;
     inst->log = logMessage;
     inst->logging_on = loggingOn;
@@ -304,13 +234,9 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
     if (nCategories > 0 && !categories) return refuse(inst, call, "categories is NULL");
     unsigned mask = nCategories ? 0u : ALL_CATEGORIES; /* none named: all of them */
     for (size_t k = 0; k < nCategories; k++) {
-        int known = -1;
-        for (int j = 0; j < N_CATEGORIES; j++)
-            if (categories[k] && strcmp(categories[k], CATEGORIES[j]) == 0) known = j;
+        int known = fmu_log_category(categories[k]);
         if (known < 0)
-            return refuse(inst, call, "'%.200s' is not a log category of this FMU (its "
-                          "categories: logStatusWarning, logStatusDiscard, logStatusError, "
-                          "logStatusFatal, logAll)", categories[k] ? categories[k] : "NULL");
+            return refuse(inst, call, UNKNOWN_CATEGORY, categories[k] ? categories[k] : "NULL");
         mask |= 1u << known;
     }
     inst->logging_on = loggingOn;
@@ -325,22 +251,12 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     INSTANCE();
     const char *call = "fmi3EnterInitializationMode";
-    char a[REPR_SIZE], b[REPR_SIZE];
     if (inst->b.state != INSTANTIATED)
         return refuse(inst, call, "allowed only in state instantiated");
-    if (!isfinite(startTime)) {
-        repr(startTime, a);
-        return refuse(inst, call, "startTime = %s s is not a finite number", a);
-    }
-    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)) {
-        repr(stopTime, a), repr(startTime, b);
-        return refuse(inst, call, "stopTime = %s s is not a finite number >= startTime = %s s",
-                      a, b);
-    }
-    if (toleranceDefined && !(isfinite(tolerance) && tolerance > 0.0)) {
-        repr(tolerance, a);
-        return refuse(inst, call, "tolerance = %s is not a finite number > 0", a);
-    }
+    char why[300];
+    if (fmu_experiment_problem(toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime,
+                               why, sizeof why))
+        return refuse(inst, call, "%s", why);
     inst->b.start_time = startTime;
     inst->b.time = startTime;
     inst->b.has_stop = stopTimeDefined;
@@ -354,29 +270,21 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
  * InitialUnknowns): what masters with an initialization pass read. A model that cannot be
  * built yet keeps its outputs; the error, if it stays, is exitInitializationMode's. */
 static void initial_outputs(Instance *inst) {
-    const CamtModelClass *cls = inst->cls;
     inst->b.outputs_dirty = 0;
-    if (cls->setup(inst->model, inst->params, inst->inputs, inst->b.start_time, 0,
-                   inst->message) == CAMT_OK) {
-        memcpy(inst->outputs, cls->outputs(inst->model), sizeof(double) * (size_t)cls->n_outputs);
-        inst->b.model_ready = 1;
-    }
+    if (fmu_setup_outputs(&inst->d, inst->b.start_time) == CAMT_OK) inst->b.model_ready = 1;
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     INSTANCE();
-    const CamtModelClass *cls = inst->cls;
     const char *call = "fmi3ExitInitializationMode";
     if (inst->b.state != INITIALIZATION_MODE)
         return refuse(inst, call, "allowed only in state initializationMode");
     inst->b.model_ready = 0;
-    if (cls->setup(inst->model, inst->params, inst->inputs, inst->b.start_time, 0,
-                   inst->message) != CAMT_OK) {
+    if (fmu_setup_outputs(&inst->d, inst->b.start_time) != CAMT_OK) {
         char text[LOG_SIZE];
-        snprintf(text, sizeof text, "%s: initialization failed: %s", call, inst->message);
+        snprintf(text, sizeof text, "%s: initialization failed: %s", call, inst->d.message);
         return terminate_by(inst, text);
     }
-    memcpy(inst->outputs, cls->outputs(inst->model), sizeof(double) * (size_t)cls->n_outputs);
     inst->b.model_ready = 1;
     inst->b.outputs_dirty = 0;
     inst->b.time = inst->b.start_time;
@@ -389,7 +297,7 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     INSTANCE();
     const char *call = "fmi3EnterEventMode";
-    if (!inst->cls->do_step_to_event)
+    if (!inst->d.cls->do_step_to_event)
         return refuse(inst, call, "%s", NO_EVENT_MODE " (eventModeUsed must be false)");
     if (!inst->event_mode_used)
         return refuse(inst, call, "the instance was made with eventModeUsed = false");
@@ -401,7 +309,7 @@ fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
     INSTANCE();
     const char *call = "fmi3EnterStepMode";
-    if (!inst->cls->do_step_to_event)
+    if (!inst->d.cls->do_step_to_event)
         return refuse(inst, call, "%s", NO_EVENT_MODE ", to leave with fmi3EnterStepMode: the "
                       "instance is in stepMode after fmi3ExitInitializationMode");
     if (inst->b.state != EVENT_MODE) return refuse(inst, call, "allowed only in state eventMode");
@@ -426,15 +334,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 /* ------------------------------------------------------------------ get and set */
 
 static int is_time(const Instance *inst, fmi3ValueReference vr) {
-    return vr == (fmi3ValueReference)inst->cls->n_variables;
-}
-
-static double value_of(const Instance *inst, const CamtVariable *v) {
-    if (v->causality == CAMT_INPUT) return inst->inputs[v->index];
-    if (v->causality == CAMT_OUTPUT) return inst->outputs[v->index];
-    if (v->storage == CAMT_STORE_DOUBLE)
-        return *(const double *)((const char *)inst->params + v->offset);
-    return (double)*(const int *)((const char *)inst->params + v->offset);
+    return vr == (fmi3ValueReference)inst->d.cls->n_variables;
 }
 
 /* Whether variable v (NULL: time) has a value now: in instantiated only the start values
@@ -444,25 +344,12 @@ static int has_value(const Instance *inst, const CamtVariable *v) {
     return inst->b.state != INSTANTIATED || (v && v->causality != CAMT_OUTPUT);
 }
 
-/* The table row of vr if it is a variable of type `type` (a CamtVarType), else NULL. */
-static const CamtVariable *lookup(const Instance *inst, fmi3ValueReference vr, int type) {
-    if (vr >= (fmi3ValueReference)inst->cls->n_variables) return NULL;
-    const CamtVariable *v = &inst->cls->variables[vr];
-    return v->type == type ? v : NULL;
-}
-
 /* Why vr is no variable of FMI 3 type `type_name`. */
 static void describe_bad_vr(const Instance *inst, fmi3ValueReference vr, const char *type_name,
                             char *out, size_t n) {
     if (is_time(inst, vr))
         snprintf(out, n, "variable 'time' (vr %u) is a Float64, not %s", (unsigned)vr, type_name);
-    else if (vr > (fmi3ValueReference)inst->cls->n_variables)
-        snprintf(out, n, "value reference %u is not a variable of this FMU", (unsigned)vr);
-    else {
-        const CamtVariable *v = &inst->cls->variables[vr];
-        snprintf(out, n, "variable '%s' (vr %u) is %s, not %s", v->name, (unsigned)vr,
-                 TYPE_NAMES[v->type], type_name);
-    }
+    else fmu_describe_bad_vr(&inst->d, vr, TYPE_NAMES, type_name, out, n);
 }
 
 /* A get that cannot be done is refused; it still writes what it can read, and NaN / 0 /
@@ -478,10 +365,10 @@ static void describe_bad_vr(const Instance *inst, fmi3ValueReference vr, const c
     if (inst->b.state == INITIALIZATION_MODE && inst->b.outputs_dirty) initial_outputs(inst); \
     size_t bad = nValueReferences, early = nValueReferences;                                  \
     for (size_t k = 0; k < nValueReferences; k++) {                                           \
-        const CamtVariable *v = lookup(inst, valueReferences[k], TYPE);                       \
+        const CamtVariable *v = fmu_lookup(&inst->d, valueReferences[k], TYPE);               \
         int at_time = !v && TIME_VALUE && is_time(inst, valueReferences[k]);                  \
         if ((v || at_time) && has_value(inst, v)) {                                           \
-            double x = v ? value_of(inst, v) : inst->b.time;                                  \
+            double x = v ? fmu_value_of(&inst->d, v) : inst->b.time;                          \
             values[k] = CONVERT(x);                                                           \
             continue;                                                                         \
         }                                                                                     \
@@ -494,7 +381,7 @@ static void describe_bad_vr(const Instance *inst, fmi3ValueReference vr, const c
         return refuse(inst, CALL, "variable '%s' (vr %u) has no value before "                \
                       "fmi3EnterInitializationMode (outputs are calculated, time starts "     \
                       "there)", is_time(inst, valueReferences[early]) ? "time"                \
-                      : inst->cls->variables[valueReferences[early]].name,                    \
+                      : inst->d.cls->variables[valueReferences[early]].name,                  \
                       (unsigned)valueReferences[early]);                                      \
     if (bad < nValueReferences) {                                                             \
         char why[300];                                                                        \
@@ -599,29 +486,6 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueRef
     return no_such_type(inst, "fmi3SetClock", "a Clock", valueReferences, nValueReferences);
 }
 
-/* Whether variable v may be set now; if not, why (into `why`). */
-static int settable(const Instance *inst, const CamtVariable *v, fmi3ValueReference vr,
-                    char *why, size_t n) {
-    State s = (State)inst->b.state;
-    if (v->causality == CAMT_OUTPUT) {
-        snprintf(why, n, "variable '%s' (vr %u) is an output: outputs are computed by the FMU",
-                 v->name, (unsigned)vr);
-        return 0;
-    }
-    if (v->causality == CAMT_INPUT || v->variability == CAMT_TUNABLE) return 1;
-    if (s == INSTANTIATED || s == INITIALIZATION_MODE) return 1;
-    snprintf(why, n, "variable '%s' (vr %u) is a fixed parameter and can only be set in "
-             "instantiated or initializationMode, before fmi3ExitInitializationMode", v->name,
-             (unsigned)vr);
-    return 0;
-}
-
-static void store(Instance *inst, const CamtVariable *v, double x) {
-    if (v->causality == CAMT_INPUT) inst->inputs[v->index] = x;
-    else if (v->storage == CAMT_STORE_DOUBLE) *(double *)((char *)inst->params + v->offset) = x;
-    else *(int *)((char *)inst->params + v->offset) = (int)x;
-}
-
 /* All or nothing: every value reference is checked before any value is written. */
 #define SET_VALUES(TYPE, TYPE_NAME, CALL, CONVERT)                                            \
     INSTANCE();                                                                               \
@@ -636,7 +500,7 @@ static void store(Instance *inst, const CamtVariable *v, double x) {
                       "variable of this FMU is a scalar)", nValues, nValueReferences);        \
     char why[400];                                                                            \
     for (size_t k = 0; k < nValueReferences; k++) {                                           \
-        const CamtVariable *v = lookup(inst, valueReferences[k], TYPE);                       \
+        const CamtVariable *v = fmu_lookup(&inst->d, valueReferences[k], TYPE);               \
         if (!v && is_time(inst, valueReferences[k]) && TYPE == CAMT_REAL)                     \
             return refuse(inst, CALL, "variable 'time' (vr %u) is the independent variable: " \
                           "only fmi3DoStep advances it", (unsigned)valueReferences[k]);       \
@@ -644,11 +508,12 @@ static void store(Instance *inst, const CamtVariable *v, double x) {
             describe_bad_vr(inst, valueReferences[k], TYPE_NAME, why, sizeof why);            \
             return refuse(inst, CALL, "%s", why);                                             \
         }                                                                                     \
-        if (!settable(inst, v, valueReferences[k], why, sizeof why))                          \
+        if (!fmu_settable(v, valueReferences[k], s == INSTANTIATED || s == INITIALIZATION_MODE, \
+                          "fmi3ExitInitializationMode", why, sizeof why))                     \
             return refuse(inst, CALL, "%s", why);                                             \
     }                                                                                         \
     for (size_t k = 0; k < nValueReferences; k++)                                             \
-        store(inst, &inst->cls->variables[valueReferences[k]], CONVERT(values[k]));           \
+        fmu_store(&inst->d, &inst->d.cls->variables[valueReferences[k]], CONVERT(values[k])); \
     if (nValueReferences > 0 && s == INITIALIZATION_MODE) inst->b.outputs_dirty = 1;          \
     return fmi3OK
 
@@ -679,7 +544,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
     INSTANCE();
-    const CamtModelClass *cls = inst->cls;
+    const CamtModelClass *cls = inst->d.cls;
     const char *call = "fmi3DoStep";
     double t = currentCommunicationPoint, h = communicationStepSize;
     (void)noSetFMUStatePriorToCurrentPoint;
@@ -704,22 +569,20 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     /* the arguments FMI 3 rules out are illegal (Error), t formatted only for a message */
     double last = inst->b.time;
     if (!(isfinite(h) && h > 0.0)) {
-        repr(h, b);
+        fmu_repr(h, b);
         return refuse(inst, call, "communicationStepSize h = %s s must be finite and > 0", b);
     }
-    if (!isfinite(t) || fabs(t - last) > TIME_TOLERANCE * fmax(1.0, fabs(last))) {
-        repr(t, a), repr(last, b);
+    if (!isfinite(t) || !fmu_continues(t, last)) {
+        fmu_repr(t, a), fmu_repr(last, b);
         return refuse(inst, call, "currentCommunicationPoint t = %s s does not continue from "
                       "the last communication point, t = %s s", a, b);
     }
-    if (inst->b.has_stop &&
-        t + h > inst->b.stop_time + TIME_TOLERANCE * fmax(1.0, fabs(inst->b.stop_time))) {
-        repr(t + h, b), repr(inst->b.stop_time, e);
+    if (fmu_past_stop(inst->b.has_stop, inst->b.stop_time, t + h)) {
+        fmu_repr(t + h, b), fmu_repr(inst->b.stop_time, e);
         return refuse(inst, call, "a step to t = %s s goes past the stop time %s s", b, e);
     }
-    if (!cls->variable_step && inst->b.has_h && h != inst->b.h &&
-        fabs(h - inst->b.h) > STEP_RTOL * inst->b.h) {
-        repr(h, b), repr(inst->b.h, e);
+    if (fmu_h_differs(cls, inst->b.has_h, inst->b.h, h)) {
+        fmu_repr(h, b), fmu_repr(inst->b.h, e);
         return refuse(inst, call, "communicationStepSize h = %s s differs from this run's h = %s "
                       "s: %s runs at one communication step size (its loops are discretized "
                       "at h; canHandleVariableCommunicationStepSize = false)", b, e,
@@ -728,14 +591,14 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     /* what the core cannot take is a rejected step: the state is as before (Discard) */
     double reached = t + h;
     CamtStatus status = inst->early_return_allowed
-        ? cls->do_step_to_event(inst->model, t, h, inst->inputs, &reached, inst->message)
-        : cls->do_step(inst->model, t, h, inst->inputs, inst->message);
+        ? cls->do_step_to_event(inst->d.model, t, h, inst->d.inputs, &reached, inst->d.message)
+        : cls->do_step(inst->d.model, t, h, inst->d.inputs, inst->d.message);
     if (status != CAMT_OK) {
-        repr(t, a);
-        log_status(inst, fmi3Discard, "fmi3DoStep at t = %s s rejected: %s", a, inst->message);
+        fmu_repr(t, a);
+        log_status(inst, fmi3Discard, "fmi3DoStep at t = %s s rejected: %s", a, inst->d.message);
         return fmi3Discard;
     }
-    memcpy(inst->outputs, cls->outputs(inst->model), sizeof(double) * (size_t)cls->n_outputs);
+    memcpy(inst->d.outputs, cls->outputs(inst->d.model), sizeof(double) * (size_t)cls->n_outputs);
     inst->b.time = reached;
     *lastSuccessfulTime = inst->b.time;
     if (reached < t + h) { /* ended at an event inside the step */
@@ -743,9 +606,9 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         *eventHandlingNeeded = inst->event_mode_used ? fmi3True : fmi3False;
     }
     if (!inst->b.has_h) inst->b.h = h, inst->b.has_h = 1;
-    const char *warning = cls->warning ? cls->warning(inst->model) : NULL;
+    const char *warning = cls->warning ? cls->warning(inst->d.model) : NULL;
     if (warning && warning[0]) {
-        repr(t, a);
+        fmu_repr(t, a);
         log_status(inst, fmi3Warning, "fmi3DoStep at t = %s s: %s", a, warning);
         return fmi3Warning;
     }
@@ -888,7 +751,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Float64 *nextEventTime) {
     INSTANCE();
     const char *call = "fmi3UpdateDiscreteStates";
-    if (!inst->cls->do_step_to_event) return refuse(inst, call, "%s", NO_EVENT_MODE);
+    if (!inst->d.cls->do_step_to_event) return refuse(inst, call, "%s", NO_EVENT_MODE);
     if (inst->b.state != EVENT_MODE) return refuse(inst, call, "allowed only in state eventMode");
     if (!discreteStatesNeedUpdate || !terminateSimulation || !nominalsOfContinuousStatesChanged ||
         !valuesOfContinuousStatesChanged || !nextEventTimeDefined || !nextEventTime)
@@ -965,91 +828,35 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nConti
 }
 
 /* ------------------------------------------------------------------ FMU state
- * An FMU state is its own serialized image: a versioned header (magic, format version, byte
- * order mark, instantiation token, the size of each section), the bookkeeping, inputs,
- * outputs, the parameter block and the core's state. fmi3GetFMUState writes it into memory
- * of its own (reusing a previous one passed back in *FMUState); fmi3SerializeFMUState copies
- * it; fmi3DeserializeFMUState checks a blob and copies it into a new FMU state;
- * fmi3SetFMUState checks and applies it. The magic differs
- * from the FMI 2 FMU's: a state of one is refused by the other. */
+ * The image of fmu_instance.h with this file's bookkeeping. fmi3GetFMUState writes it into
+ * memory of its own (reusing a previous one passed back in *FMUState); fmi3SerializeFMUState
+ * copies it; fmi3DeserializeFMUState checks a blob and copies it into a new FMU state;
+ * fmi3SetFMUState checks and applies it. The magic differs from the FMI 2 FMU's: a state of
+ * one is refused by the other. */
 
-#define STATE_MAGIC "CAMTFM3\x01"
-#define STATE_VERSION 1u
-#define BYTE_ORDER_MARK 0x01020304u
-
-typedef struct {
-    char magic[8];
-    uint32_t version, byte_order;
-    char guid[64];
-    uint64_t books, inputs, outputs, params, core, total;
-} StateHeader;
-
-static size_t state_bytes(const CamtModelClass *cls) {
-    return sizeof(StateHeader) + sizeof(Books) + sizeof(double) * (size_t)cls->n_inputs +
-           sizeof(double) * (size_t)cls->n_outputs + cls->params_size + cls->state_size;
-}
-
-static void expected_header(const CamtModelClass *cls, StateHeader *h) {
-    memset(h, 0, sizeof *h);
-    memcpy(h->magic, STATE_MAGIC, 8);
-    h->version = STATE_VERSION;
-    h->byte_order = BYTE_ORDER_MARK;
-    snprintf(h->guid, sizeof h->guid, "%s", cls->guid);
-    h->books = sizeof(Books);
-    h->inputs = sizeof(double) * (uint64_t)cls->n_inputs;
-    h->outputs = sizeof(double) * (uint64_t)cls->n_outputs;
-    h->params = cls->params_size;
-    h->core = cls->state_size;
-    h->total = state_bytes(cls);
-}
-
-/* Why `blob` (of `size` bytes) is not a state of this FMU, or NULL. */
-static const char *state_problem(const CamtModelClass *cls, const char *blob, size_t size) {
-    StateHeader want, got;
-    expected_header(cls, &want);
-    if (size < sizeof got) return "the FMU state is too short to be a state of this FMU";
-    memcpy(&got, blob, sizeof got);
-    if (memcmp(got.magic, want.magic, 8) != 0)
-        return "not an FMU state of this project's FMI 3 FMUs";
-    if (got.version != want.version) return "the FMU state was saved by another format version";
-    if (got.byte_order != want.byte_order) return "the FMU state was saved on another platform";
-    if (memcmp(got.guid, want.guid, sizeof got.guid) != 0)
-        return "the FMU state belongs to another FMU (its instantiation token differs)";
-    if (memcmp(&got, &want, sizeof got) != 0 || size != want.total)
-        return "the FMU state's layout differs from this FMU's";
+static int books_valid(const void *books) {
     Books b;
-    memcpy(&b, blob + sizeof got, sizeof b);
-    if (b.state < INSTANTIATED || (b.state > TERMINATED && b.state != EVENT_MODE) ||
-        !memchr(b.failed, 0, sizeof b.failed))
-        return "the FMU state is corrupt";
-    return NULL;
+    memcpy(&b, books, sizeof b);
+    return b.state >= INSTANTIATED && (b.state <= TERMINATED || b.state == EVENT_MODE) &&
+           memchr(b.failed, 0, sizeof b.failed);
 }
 
-static void write_state(const Instance *inst, char *blob) {
-    const CamtModelClass *cls = inst->cls;
-    StateHeader h;
-    expected_header(cls, &h);
-    char *p = blob;
-    memcpy(p, &h, sizeof h), p += sizeof h;
-    memcpy(p, &inst->b, sizeof inst->b), p += sizeof inst->b;
-    memcpy(p, inst->inputs, h.inputs), p += h.inputs;
-    memcpy(p, inst->outputs, h.outputs), p += h.outputs;
-    memcpy(p, inst->params, h.params), p += h.params;
-    if (inst->b.model_ready) cls->save(inst->model, p);
-    else memset(p, 0, h.core);
-}
+static const FmuStateFormat FORMAT = {
+    "CAMTFM3\x01", sizeof(Books), "not an FMU state of this project's FMI 3 FMUs",
+    "the FMU state belongs to another FMU (its instantiation token differs)", books_valid};
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     INSTANCE();
     if (!FMUState) return refuse(inst, "fmi3GetFMUState", "FMUState is NULL");
-    size_t n = state_bytes(inst->cls);
+    size_t n = fmu_state_bytes(&FORMAT, inst->d.cls);
     char *blob = *FMUState;
-    if (blob && state_problem(inst->cls, blob, n)) blob = NULL; /* not ours: a new one */
+    if (blob && fmu_state_problem(&FORMAT, inst->d.cls, blob, n))
+        blob = NULL; /* not ours: a new one */
     if (!blob) {
         blob = calloc(1, n);
         if (!blob) return fatal(inst, "fmi3GetFMUState", "no memory for the FMU state");
     }
-    write_state(inst, blob);
+    fmu_state_write(&FORMAT, &inst->d, &inst->b, inst->b.model_ready, blob);
     *FMUState = blob;
     return fmi3OK;
 }
@@ -1057,37 +864,19 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     INSTANCE();
     const char *call = "fmi3SetFMUState";
-    const CamtModelClass *cls = inst->cls;
+    const CamtModelClass *cls = inst->d.cls;
     if (!FMUState) return refuse(inst, call, "FMUState is NULL");
-    const char *blob = FMUState;
-    const char *problem = state_problem(cls, blob, state_bytes(cls));
+    const char *problem = fmu_state_problem(&FORMAT, cls, FMUState, fmu_state_bytes(&FORMAT, cls));
     if (problem) return refuse(inst, call, "%s", problem);
-    const char *p = blob + sizeof(StateHeader);
     Books b;
-    memcpy(&b, p, sizeof b), p += sizeof b;
-    const char *inputs = p;
-    p += sizeof(double) * (size_t)cls->n_inputs;
-    const char *outputs = p;
-    p += sizeof(double) * (size_t)cls->n_outputs;
-    const char *params = p;
-    p += cls->params_size;
-    if (b.model_ready) {
-        /* the model is rebuilt from the saved parameters, then given the saved state */
-        if (cls->setup(inst->model, params, (const double *)inputs, b.start_time, 1,
-                       inst->message) != CAMT_OK ||
-            cls->restore(inst->model, p, inst->message) != CAMT_OK) {
-            char text[LOG_SIZE];
-            inst->b.model_ready = 0;
-            snprintf(text, sizeof text, "%s: the saved state could not be restored: %s", call,
-                     inst->message);
-            return terminate_by(inst, text);
-        }
-    } else {
-        memset(inst->model, 0, cls->model_size);
+    memcpy(&b, fmu_state_books(FMUState), sizeof b);
+    if (fmu_state_restore(&FORMAT, &inst->d, FMUState, b.model_ready, b.start_time) != CAMT_OK) {
+        char text[LOG_SIZE];
+        inst->b.model_ready = 0;
+        snprintf(text, sizeof text, "%s: the saved state could not be restored: %s", call,
+                 inst->d.message);
+        return terminate_by(inst, text);
     }
-    memcpy(inst->inputs, inputs, sizeof(double) * (size_t)cls->n_inputs);
-    memcpy(inst->outputs, outputs, sizeof(double) * (size_t)cls->n_outputs);
-    memcpy(inst->params, params, cls->params_size);
     inst->b = b;
     return fmi3OK;
 }
@@ -1106,8 +895,8 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
     const char *call = "fmi3SerializedFMUStateSize";
     if (!FMUState || !size)
         return refuse(inst, call, "%s is NULL", !FMUState ? "FMUState" : "size");
-    size_t n = state_bytes(inst->cls);
-    const char *problem = state_problem(inst->cls, FMUState, n);
+    size_t n = fmu_state_bytes(&FORMAT, inst->d.cls);
+    const char *problem = fmu_state_problem(&FORMAT, inst->d.cls, FMUState, n);
     if (problem) return refuse(inst, call, "%s", problem);
     *size = n;
     return fmi3OK;
@@ -1119,13 +908,10 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
     const char *call = "fmi3SerializeFMUState";
     if (!FMUState || !serializedState)
         return refuse(inst, call, "%s is NULL", !FMUState ? "FMUState" : "serializedState");
-    size_t n = state_bytes(inst->cls);
-    const char *problem = state_problem(inst->cls, FMUState, n);
+    char why[200];
+    const char *problem = fmu_state_serialize(&FORMAT, inst->d.cls, FMUState,
+                                              (char *)serializedState, size, why, sizeof why);
     if (problem) return refuse(inst, call, "%s", problem);
-    if (size < n)
-        return refuse(inst, call, "size = %zu bytes is less than the serialized size, %zu bytes",
-                      size, n);
-    memcpy(serializedState, FMUState, n);
     return fmi3OK;
 }
 
@@ -1135,8 +921,9 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
     const char *call = "fmi3DeserializeFMUState";
     if (!serializedState || !FMUState)
         return refuse(inst, call, "%s is NULL", !serializedState ? "serializedState" : "FMUState");
-    size_t n = state_bytes(inst->cls);
-    const char *problem = state_problem(inst->cls, (const char *)serializedState, size);
+    size_t n = fmu_state_bytes(&FORMAT, inst->d.cls);
+    const char *problem = fmu_state_problem(&FORMAT, inst->d.cls, (const char *)serializedState,
+                                            size);
     if (problem) return refuse(inst, call, "%s", problem);
     /* always a new copy (FMI 3.0: it "constructs a copy of the FMU state"; *FMUState is an
      * output only, never read) */

@@ -1,5 +1,5 @@
-/* The generic model interface between the FMI 2 functions (fmi2_functions.c, written once)
- * and a component's core: a class descriptor with the sizes, the generated variable table and
+/* The generic model interface between the FMI functions (fmi2_functions.c, fmi3_functions.c
+ * and what they share, fmu_instance.c: each written once) and a component's core: a class descriptor with the sizes, the generated variable table and
  * a handful of callbacks. The core knows nothing of FMI; the glue file of a component
  * (plant_model.c, controller_model.c) fills one CamtModelClass named camt_model_class.
  *

@@ -164,6 +164,7 @@ def test_model_description_has_the_fmi2_variables_as_fmi3_types(model, fmu_dir, 
     sources = unzipped3[model] / "sources"
     c_files = sorted(p.name for p in sources.glob("*.c"))
     assert "fmi3_functions.c" in c_files and "fmi2_functions.c" not in c_files
+    assert "fmu_instance.c" in c_files and (sources / "fmu_instance.h").is_file()
     assert sorted(config.sourceFileSets[0].sourceFiles) == c_files
 
 

@@ -199,9 +199,13 @@ def test_model_description_is_native_and_lists_its_sources(model, fmu_dir, unzip
     assert cs.get("canGetAndSetFMUstate") == cs.get("canSerializeFMUstate") == "true"
     variable = "false" if model == "ShiftController" else "true"
     assert cs.get("canHandleVariableCommunicationStepSize") == variable
-    assert {"fmi2_functions.c", "model.h", "buildDescription.xml"} <= {
-        p.name for p in (unzipped[model] / "sources").iterdir()
-    }
+    assert {
+        "fmi2_functions.c",
+        "fmu_instance.c",
+        "fmu_instance.h",
+        "model.h",
+        "buildDescription.xml",
+    } <= {p.name for p in (unzipped[model] / "sources").iterdir()}
     from fmpy.model_description import read_build_description
 
     (config,) = read_build_description(str(fmu_dir / f"{model}.fmu"))

@@ -94,9 +94,10 @@ def fmu_dir(project_fmu_dir) -> Path:
 
 
 def _c_constant(name: str) -> float:
-    text = (REPO / "fmus" / "native" / "fmi2_functions.c").read_text()
+    # the FMI 2 and FMI 3 functions share them (fmu_instance.h)
+    text = (REPO / "fmus" / "native" / "fmu_instance.h").read_text()
     match = re.search(rf"^#define {name} (\S+)", text, re.MULTILINE)
-    assert match, f"no #define {name} in fmus/native/fmi2_functions.c"
+    assert match, f"no #define {name} in fmus/native/fmu_instance.h"
     return float(match.group(1))
 
 
