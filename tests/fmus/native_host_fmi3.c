@@ -238,6 +238,11 @@ static void state_round_trip(Fmu *f, double t) {
     fmi3Byte *bytes = malloc(size);
     if (!bytes) die(2, "no memory");
     check(f, f->serialize(f->c, state, bytes, size), "fmi3SerializeFMUState", t);
+    /* to a file, as a host that keeps states on disk does: under valgrind, a byte of the
+     * image that the FMU left undefined (a struct's padding) is an error of this write */
+    FILE *sink = fopen("/dev/null", "wb");
+    if (!sink || fwrite(bytes, 1, size, sink) != size || fclose(sink) != 0)
+        die(2, "cannot write the serialized state to /dev/null");
     check(f, f->free_state(f->c, &state), "fmi3FreeFMUState", t);
     check(f, f->deserialize(f->c, bytes, size, &back), "fmi3DeserializeFMUState", t);
     free(bytes);

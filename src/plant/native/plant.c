@@ -788,7 +788,20 @@ CamtStatus camt_plant_init(CamtPlant *m, const CamtPlantParams *p,
     return CAMT_OK;
 }
 
-void camt_plant_save(const CamtPlant *m, CamtPlantState *out) { *out = m->s; }
+/* Every byte of the image is defined: CamtSleeve's padding (after its three ints) holds
+ * whatever the stack temporary it was last assigned from held, so the sleeve is written
+ * member by member over zeros — the same state saves to the same bytes, and a host that
+ * writes a state to disk writes no undefined memory (valgrind: tests/fmus, the C host). */
+void camt_plant_save(const CamtPlant *m, CamtPlantState *out)
+{
+    *out = m->s;
+    memset(&out->sleeve, 0, sizeof out->sleeve);
+    out->sleeve.position = m->s.sleeve.position;
+    out->sleeve.velocity = m->s.sleeve.velocity;
+    out->sleeve.side = m->s.sleeve.side;
+    out->sleeve.cone_locked = m->s.sleeve.cone_locked;
+    out->sleeve.meshed = m->s.sleeve.meshed;
+}
 
 CamtStatus camt_plant_restore(CamtPlant *m, const CamtPlantState *s)
 {
