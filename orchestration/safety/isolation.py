@@ -727,7 +727,6 @@ def _outcome(job, proc, heartbeat, w: _Watch, limits: Limits, shape, wall: float
             event_rows=payload.get("event_rows"),  # events: align (issue 17)
         )  # fmt: skip
         info["trace_reset"] = payload.get("trace_reset", False)
-        info["child_cpu_s"] = payload.get("cpu_s")
         return result, info, payload.get("summary") if summarized else None
     # the child did not finish: killed by the watchdog, or died
     info["vm_peak_mb"] = round(w.vm_peak_kb / 1024, 1)
@@ -923,7 +922,6 @@ def _run_job(job: Path, spec: dict) -> np.memmap | None:
     told the job is done (a summarized run that succeeded: the parent reads no rows)."""
     import faulthandler
 
-    cpu0 = time.process_time()
     stack_file = open(job / "faulthandler.txt", "w")  # noqa: SIM115 - until the next job
     faulthandler.enable(stack_file, all_threads=True)  # a Python stack at a fatal signal
     from camt.orchestration.cosim import slaves
@@ -961,7 +959,6 @@ def _run_job(job: Path, spec: dict) -> np.memmap | None:
             value = _picklable(exc)
         payload["summary"] = value
         payload["trace_reset"] = True  # see _serve
-    payload["cpu_s"] = time.process_time() - cpu0  # the job's CPU in the child (make bench-sweep)
     tmp = job / "result.pkl.tmp"
     tmp.write_bytes(pickle.dumps(payload))
     tmp.replace(job / "result.pkl")

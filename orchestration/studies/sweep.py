@@ -991,13 +991,15 @@ class _WorkerWatch:
     lost-worker-timeout), and raises NoWorkersError once the scheduler has had no worker
     for `timeout` seconds — a sweep that cannot go on says so instead of waiting forever."""
 
-    def __init__(self, client, cluster, n_workers: int, timeout: float, where: str) -> None:
+    def __init__(self, client, cluster, n_workers: int, timeout: float, where: str,
+                 points_left) -> None:  # fmt: skip
         self.client, self.cluster, self.n_workers = client, cluster, n_workers
         self.timeout, self.where = timeout, where
+        self.points_left = points_left  # () -> the points not yet done, for the message
         self.last_seen = time.monotonic()
         self.next_check = self.last_seen + WATCH_INTERVAL_S
 
-    def __call__(self, left: int) -> None:
+    def __call__(self) -> None:
         now = time.monotonic()
         if now < self.next_check:
             return
@@ -1008,20 +1010,21 @@ class _WorkerWatch:
             self.last_seen = now
         elif now - self.last_seen > self.timeout:
             raise NoWorkersError(
-                f"{self.where}: no Dask worker for {now - self.last_seen:.0f} s with {left} "
-                "point(s) left; the finished points are in results.csv (--resume runs the rest)"
+                f"{self.where}: no Dask worker for {now - self.last_seen:.0f} s with "
+                f"{self.points_left()} point(s) left; the finished points are in results.csv "
+                "(--resume runs the rest)"
             )
 
 
-def _completed(pending, watch: _WorkerWatch, points_left, poll_s: float = 0.05):
+def _completed(pending, watch: _WorkerWatch, poll_s: float = 0.05):
     """The futures of the distributed.as_completed `pending` as they finish (futures added
-    to it meanwhile included), calling watch(points_left()) while none is ready
-    (as_completed's own iterator waits without end)."""
+    to it meanwhile included), calling `watch` while none is ready (as_completed's own
+    iterator waits without end)."""
     while not pending.is_empty():
         if pending.has_ready():
             yield next(pending)
         else:
-            watch(points_left())
+            watch()
             time.sleep(poll_s)
 
 
@@ -1061,13 +1064,14 @@ def _run_on_dask(sweep, todo, backend, timeout, fmu_sha, files, workers, schedul
             futures = {_submit(client, chunk, *args): chunk for chunk in chunks}
             pending = as_completed(futures)
             where = f"scheduler {scheduler}" if scheduler else f"LocalCluster of {n} workers"
-            watch = _WorkerWatch(client, cluster, n_workers, NO_WORKERS_TIMEOUT_S, where)
             failed = 0
 
             def points_left() -> int:
                 return sum(len(chunk) for chunk in futures.values())
 
-            for fut in _completed(pending, watch, points_left):
+            watch = _WorkerWatch(client, cluster, n_workers, NO_WORKERS_TIMEOUT_S, where,
+                                 points_left)  # fmt: skip
+            for fut in _completed(pending, watch):
                 chunk = futures.pop(fut)
                 try:
                     rows = fut.result()

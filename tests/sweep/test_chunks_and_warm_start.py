@@ -177,15 +177,16 @@ def test_the_watch_reopens_the_workers_its_cluster_closed(monkeypatch):
     clock = [100.0]
     monkeypatch.setattr(sweep.time, "monotonic", lambda: clock[0])
     cluster = _FakeCluster(1)  # of 2: the LocalCluster closed one worker's nanny
-    watch = sweep._WorkerWatch(_FakeClient({"tcp://a": {}}), cluster, 2, 60.0, "here")
-    watch(5)
+    watch = sweep._WorkerWatch(_FakeClient({"tcp://a": {}}), cluster, 2, 60.0, "here",
+                               lambda: 5)  # fmt: skip
+    watch()
     assert cluster.scaled == []  # not before WATCH_INTERVAL_S
     clock[0] += sweep.WATCH_INTERVAL_S
-    watch(5)
+    watch()
     assert cluster.scaled == [2]
     cluster.workers["w1"] = object()
     clock[0] += sweep.WATCH_INTERVAL_S
-    watch(5)
+    watch()
     assert cluster.scaled == [2]  # all there: nothing more to open
 
 
@@ -195,18 +196,18 @@ def test_the_watch_gives_up_after_the_timeout_without_a_worker(monkeypatch):
     clock = [100.0]
     monkeypatch.setattr(sweep.time, "monotonic", lambda: clock[0])
     client = _FakeClient({})
-    watch = sweep._WorkerWatch(client, None, 2, 30.0, "scheduler tcp://x:1")
+    watch = sweep._WorkerWatch(client, None, 2, 30.0, "scheduler tcp://x:1", lambda: 7)
     for _ in range(15):  # 30 s of checks with no worker: still waiting
         clock[0] += sweep.WATCH_INTERVAL_S
-        watch(7)
+        watch()
     client.workers = {"tcp://a": {}}  # a worker came back: the clock starts again
     clock[0] += sweep.WATCH_INTERVAL_S
-    watch(7)
+    watch()
     client.workers = {}
     for _ in range(15):
         clock[0] += sweep.WATCH_INTERVAL_S
-        watch(7)
+        watch()
     clock[0] += sweep.WATCH_INTERVAL_S
     with pytest.raises(sweep.NoWorkersError, match=r"scheduler tcp://x:1: no Dask worker for "
                        r"32 s with 7 point\(s\) left.*--resume"):  # fmt: skip
-        watch(7)
+        watch()
