@@ -7,10 +7,12 @@ throughput with 1 and 2 Dask workers, FMUs in-process vs isolated.
    "warm" (a warm child) and, for reference, "cold" (a fresh child per point), interleaved
    point by point and repeated REPEATS times, so that a change of the machine's load hits
    all alike. Reported: min and median per point, and isolation's cost, warm / none - 1,
-   from the minima (the least disturbed runs) and as the median of the back-to-back pairs
-   (goal ≤ 5 %). The same points, timed by parts: the in-process point (scenario, FMU
-   instances, master.run, metrics) and the isolated one (the parent's job files, the child's
-   master.run, the rest of the round trip).
+   as the median of the back-to-back pairs with its 95 % confidence interval (distribution-
+   free, from the pairs' order statistics; goal ≤ 5 %) and, for reference, from the minima
+   (the least disturbed runs: one sample each, so the noisier figure). The same points,
+   timed by parts: the in-process point (scenario, FMU instances, master.run, metrics) and
+   the isolated one (the parent's job files, the child's master.run, the rest of the round
+   trip).
 2. Whole sweeps through `sweep.run_sweep` on a LocalCluster, each in a fresh process: the
    example sweep's three parameters on a Latin-hypercube sample of SWEEP_POINTS points,
    1 and 2 workers × isolation "none" and "warm", SWEEP_REPEATS interleaved rounds (the
@@ -20,8 +22,11 @@ throughput with 1 and 2 Dask workers, FMUs in-process vs isolated.
    nannies: while the points ran, and over the whole run with its imports and the report)
    and of the workers with their children (whole run); and how many cores other work on
    the machine took meanwhile (/proc/stat's busy time minus this run's own). Goals:
-   2 workers ≥ 1.8× 1 worker, isolated ≥ 0.9× in-process (from the per-configuration
-   medians).
+   2 workers ≥ 1.8× 1 worker, isolated ≥ 0.9× in-process, judged on the median over the
+   rounds of each round's own ratio (the runs it compares are at most two runs apart, so a
+   change of the machine's speed between rounds — a fixed Python loop's CPU time varies by
+   up to 1.8x from one minute to the next here — cancels out), printed with the rounds'
+   range; the ratio of the per-configuration medians too, as before.
 
    Per run also the workers' CPU (with their warm children) per point from the cluster up to
    the last row (SweepOutcome.workers_cpu_s: their start excluded), against the same points'
@@ -32,13 +37,14 @@ throughput with 1 and 2 Dask workers, FMUs in-process vs isolated.
    scheduler, nannies) and of each worker, with the sweep's DASK_CONFIG and with Dask's
    defaults for the settings it changes.
 
-The figures land in bench/sweep_results.json. About 6-9 minutes; kept out of `make bench`.
+The figures land in bench/sweep_results.json. About 11-14 minutes; kept out of `make bench`.
 """
 
 from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -49,11 +55,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SWEEP = ROOT / "scenarios" / "sweeps" / "stage_durations_1_2_sweep.yaml"
-POINTS = 8  # points timed one by one (part 1)
-REPEATS = 3  # rounds over them
+POINTS = 16  # points timed one by one (part 1)
+REPEATS = 4  # rounds over them: 64 back-to-back pairs
 COLD_POINTS = 2  # of those, also with a fresh child each (first round only)
 SWEEP_POINTS = 96  # points of each whole sweep (part 2)
-SWEEP_REPEATS = 3  # interleaved rounds of the four whole-sweep configurations (odd: a
+SWEEP_REPEATS = 5  # interleaved rounds of the four whole-sweep configurations (odd: a
 # median that is one run; rounds differ by up to 20 % on this machine)
 CONFIGS = (("none", 1), ("warm", 1), ("none", 2), ("warm", 2))
 
@@ -132,6 +138,21 @@ class _Timer:
             setattr(module, name, inner)
 
 
+def median_ci(values: list[float], confidence: float = 0.95) -> tuple[float, float]:
+    """A distribution-free confidence interval for the median of `values`: the order
+    statistics x_(k) and x_(n+1-k) with the largest k for which Binomial(n, 1/2) puts at
+    most (1 - confidence) / 2 below k (at least 6 values for 95 %; fewer give the range)."""
+    x = sorted(values)
+    n = len(x)
+    tail = (1.0 - confidence) / 2.0
+    k, below = 0, 0.0  # below: P(Binomial(n, 1/2) <= k - 1)
+    while k < n // 2 and below + math.comb(n, k) / 2.0**n <= tail:
+        below += math.comb(n, k) / 2.0**n
+        k += 1
+    k = max(k, 1)
+    return x[k - 1], x[n - k]
+
+
 def per_point() -> dict:
     """Per-point wall times [s] with each isolation, isolation's cost, and the parts."""
     from camt.orchestration.cosim import master
@@ -198,6 +219,8 @@ def per_point() -> dict:
         "per_point_s": stats,
         "isolation_cost_of_minima": stats["warm"]["min"] / stats["none"]["min"] - 1.0,
         "isolation_cost_median_of_pairs": statistics.median(pairs),
+        "isolation_cost_median_of_pairs_ci95": median_ci(pairs),
+        "pairs": len(pairs),
         "points": POINTS,
         "repeats": REPEATS,
         "parts_s": parts,
@@ -290,6 +313,27 @@ def points_alone(path: Path) -> dict:
                    "n": len(c)} for kind, c in cpu.items()}  # fmt: skip
 
 
+def _ratios(runs: dict, name: str, over: str, under: str, med: dict, med_total: dict) -> dict:
+    """Configuration `over` against `under`: each round's ratio of steady points/min (the
+    two runs of a round are at most two runs apart), their median and range, and the ratios
+    of the per-configuration medians, steady and with the start-up."""
+    per_round = [a["per_minute_steady"] / b["per_minute_steady"]
+                 for a, b in zip(runs[over], runs[under], strict=True)]  # fmt: skip
+    return {
+        f"{name}_rounds": per_round,
+        f"{name}_median_of_rounds": statistics.median(per_round),
+        name: med[over] / med[under],
+        f"{name}_total": med_total[over] / med_total[under],
+    }
+
+
+def _ratio_line(figures: dict, name: str) -> str:
+    rounds = figures[f"{name}_rounds"]
+    return (f"{figures[f'{name}_median_of_rounds']:.2f} x, the median of the rounds' ratios "
+            f"({min(rounds):.2f}-{max(rounds):.2f}); medians' ratio {figures[name]:.2f} x "
+            f"after start-up, {figures[f'{name}_total']:.2f} x with it")  # fmt: skip
+
+
 def _loadavg() -> str:
     return " ".join(Path("/proc/loadavg").read_text().split()[:3])
 
@@ -304,9 +348,11 @@ def main() -> None:
     print(f"one point ({p['points']} points x {p['repeats']} rounds, min / median): "
           f"in-process {ms['none']}, warm-isolated {ms['warm']}, "
           f"fresh child {ms['cold']}")  # fmt: skip
-    print(f"isolation costs {100 * p['isolation_cost_of_minima']:+.1f} % of a point (minima), "
-          f"{100 * p['isolation_cost_median_of_pairs']:+.1f} % (median of back-to-back pairs); "
-          "goal <= 5 %")  # fmt: skip
+    lo, hi = p["isolation_cost_median_of_pairs_ci95"]
+    print(f"isolation costs {100 * p['isolation_cost_median_of_pairs']:+.1f} % of a point "
+          f"(median of {p['pairs']} back-to-back pairs; 95 % interval {100 * lo:+.1f} to "
+          f"{100 * hi:+.1f} %; goal <= 5 %), {100 * p['isolation_cost_of_minima']:+.1f} % "
+          "from the minima")  # fmt: skip
     for kind, label in (("none", "in-process"), ("warm", "warm-isolated")):
         parts = ", ".join(f"{k} {v * 1e3:.1f}" for k, v in p["parts_s"][kind].items())
         print(f"  {label} point by parts [ms]: {parts}", flush=True)
@@ -353,19 +399,14 @@ def main() -> None:
     figures["median_per_minute_steady"] = med
     figures["median_per_minute_total"] = med_total
     for isolation, label in (("none", "in-process"), ("warm", "isolated")):
-        ratio = med[f"{isolation}2"] / med[f"{isolation}1"]
-        ratio_total = med_total[f"{isolation}2"] / med_total[f"{isolation}1"]
-        figures[f"speedup_{isolation}"] = ratio
-        figures[f"speedup_{isolation}_total"] = ratio_total
-        print(f"2 workers / 1 worker, {label}: {ratio:.2f} x after start-up, "
-              f"{ratio_total:.2f} x with it (goal >= 1.8)")  # fmt: skip
+        name = f"speedup_{isolation}"
+        figures.update(_ratios(runs, name, f"{isolation}2", f"{isolation}1", med, med_total))
+        print(f"2 workers / 1 worker, {label}: {_ratio_line(figures, name)} (goal >= 1.8)")
     for workers in (1, 2):
-        ratio = med[f"warm{workers}"] / med[f"none{workers}"]
-        ratio_total = med_total[f"warm{workers}"] / med_total[f"none{workers}"]
-        figures[f"isolated_over_in_process_{workers}"] = ratio
-        figures[f"isolated_over_in_process_{workers}_total"] = ratio_total
-        print(f"isolated / in-process, {workers} worker(s): {ratio:.2f} x after start-up, "
-              f"{ratio_total:.2f} x with it (goal >= 0.9)")  # fmt: skip
+        name = f"isolated_over_in_process_{workers}"
+        figures.update(_ratios(runs, name, f"warm{workers}", f"none{workers}", med, med_total))
+        print(f"isolated / in-process, {workers} worker(s): {_ratio_line(figures, name)} "
+              "(goal >= 0.9)")  # fmt: skip
     figures["loadavg_end"] = _loadavg()
     print(f"load average at the end: {figures['loadavg_end']}")
     out = ROOT / "bench" / "sweep_results.json"
