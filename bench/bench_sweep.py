@@ -37,7 +37,7 @@ throughput with 1 and 2 Dask workers, FMUs in-process vs isolated.
    scheduler, nannies) and of each worker, with the sweep's DASK_CONFIG and with Dask's
    defaults for the settings it changes.
 
-The figures land in bench/sweep_results.json. About 11-14 minutes; kept out of `make bench`.
+The figures land in bench/sweep_results.json. About 13-16 minutes; kept out of `make bench`.
 """
 
 from __future__ import annotations
@@ -56,7 +56,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 SWEEP = ROOT / "scenarios" / "sweeps" / "stage_durations_1_2_sweep.yaml"
 POINTS = 16  # points timed one by one (part 1)
-REPEATS = 4  # rounds over them: 64 back-to-back pairs
+REPEATS = 12  # rounds over them: 192 back-to-back pairs (64 gave a 95 % interval of about
+# ±3.5 % around the median: wider than the goal's margin)
 COLD_POINTS = 2  # of those, also with a fresh child each (first round only)
 SWEEP_POINTS = 96  # points of each whole sweep (part 2)
 SWEEP_REPEATS = 5  # interleaved rounds of the four whole-sweep configurations (odd: a

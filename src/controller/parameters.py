@@ -64,19 +64,8 @@ def _param(
 def _tuple_param(
     default: tuple[float, ...], unit: str, description: str, rationale: str, source: str
 ) -> Any:
-    """A tuple field (every entry > 0) with the same metadata as :func:`_param`."""
-    return field(
-        default=default,
-        metadata={
-            "unit": unit,
-            "description": description,
-            "source": source,
-            "rationale": rationale,
-            "minimum": 0.0,
-            "maximum": math.inf,
-            "min_inclusive": False,
-        },
-    )
+    """A tuple field with :func:`_param`'s metadata and its default range: every entry > 0."""
+    return _param(default, unit, description, rationale, source)
 
 
 @dataclass(frozen=True)
