@@ -934,22 +934,23 @@ static void resolve(CamtPlant *m, CamtSleeve sleeve, const double *z, int gear, 
     r->lock_loss = lock_loss;
 }
 
-/* τ in (0, τ_max] with g(τ) <= 0 at the first crossing, to round-off (Illinois method);
- * g(τ) = row·(expm(F τ) z0) + offset, g(0) = g0 > 0 >= g1 = g(τ_max). */
-static double locate(const CamtModeModel *model, const double *row, double offset,
-                     const double *z0, double g0, double g1, double tau_max)
+/* τ in (0, τ_max] with g(τ) <= 0 at the first crossing, to round-off, given
+ * g(0) = g0 > 0 >= g1 = g(τ_max): the Illinois method (regula falsi that halves the value kept
+ * at an end that stays put twice, so that one-sided convergence cannot stall). The plant's
+ * event functions are written once each below (state_level, angle_level) and share it. */
+typedef double (*LevelFunction)(const void *context, double tau);
+
+static double illinois(LevelFunction g, const void *context, double g0, double g1,
+                       double tau_max)
 {
     double lo = 0.0, hi = tau_max, glo = g0, ghi = g1;
-    double phi[CAMT_N_AUG * CAMT_N_AUG], z[CAMT_N_AUG];
     int side = 0, k;
     for (k = 0; k < 100; ++k) {
         double mid, gm;
         if (hi - lo <= 4e-16 * fmax(hi, 1e-300) || glo == ghi) break;
         mid = (lo * ghi - hi * glo) / (ghi - glo);
         if (!(lo < mid && mid < hi)) mid = 0.5 * (lo + hi);
-        camt_mode_transition(model, mid, phi);
-        matvec(phi, z0, z);
-        gm = dot(row, z, CAMT_N_AUG) + offset;
+        gm = g(context, mid);
         if (gm > 0.0) {
             lo = mid;
             glo = gm;
@@ -964,6 +965,30 @@ static double locate(const CamtModeModel *model, const double *row, double offse
         if (hi - lo < 1e-15) break;
     }
     return hi;
+}
+
+/* g(τ) = row·(expm(F τ) z0) + offset: a level of the state in the mode */
+typedef struct {
+    const CamtModeModel *model;
+    const double *row, *z0;
+    double offset;
+} StateLevel;
+
+static double state_level(const void *context, double tau)
+{
+    const StateLevel *l = context;
+    double phi[CAMT_N_AUG * CAMT_N_AUG], z[CAMT_N_AUG];
+    camt_mode_transition(l->model, tau, phi);
+    matvec(phi, l->z0, z);
+    return dot(l->row, z, CAMT_N_AUG) + l->offset;
+}
+
+/* the first crossing of a state level (illinois on state_level) */
+static double locate(const CamtModeModel *model, const double *row, double offset,
+                     const double *z0, double g0, double g1, double tau_max)
+{
+    const StateLevel level = {model, row, z0, offset};
+    return illinois(state_level, &level, g0, g1, tau_max);
 }
 
 typedef struct {
@@ -1649,33 +1674,28 @@ static void consider(Candidate *c, double tau, int kind)
     }
 }
 
-/* Illinois on g(τ) = c2·Δθ2(τ) + c3·Δθ3(τ) + offset (δ levels) */
+/* g(τ) = c2·Δθ2(τ) + c3·Δθ3(τ) + offset: a level of the dog angles δ (angle_rows) */
+typedef struct {
+    const CamtModeModel *model;
+    const double *z0;
+    double c2, c3, offset;
+} AngleLevel;
+
+static double angle_level(const void *context, double tau)
+{
+    const AngleLevel *l = context;
+    double rows[2][CAMT_N_AUG];
+    angle_rows(l->model, tau, rows);
+    return l->c2 * dot(rows[0], l->z0, CAMT_N_AUG) + l->c3 * dot(rows[1], l->z0, CAMT_N_AUG) +
+           l->offset;
+}
+
+/* the first crossing of a δ level (illinois on angle_level) */
 static double locate_angle(const CamtModeModel *model, double c2, double c3, double offset,
                            const double *z0, double g0, double g1, double tau_max)
 {
-    double lo = 0.0, hi = tau_max, glo = g0, ghi = g1, rows[2][CAMT_N_AUG];
-    int side = 0, k;
-    for (k = 0; k < 100; ++k) {
-        double mid, gm;
-        if (hi - lo <= 4e-16 * fmax(hi, 1e-300) || glo == ghi) break;
-        mid = (lo * ghi - hi * glo) / (ghi - glo);
-        if (!(lo < mid && mid < hi)) mid = 0.5 * (lo + hi);
-        angle_rows(model, mid, rows);
-        gm = c2 * dot(rows[0], z0, CAMT_N_AUG) + c3 * dot(rows[1], z0, CAMT_N_AUG) + offset;
-        if (gm > 0.0) {
-            lo = mid;
-            glo = gm;
-            if (side == -1) ghi *= 0.5;
-            side = -1;
-        } else {
-            hi = mid;
-            ghi = gm;
-            if (side == 1) glo *= 0.5;
-            side = 1;
-        }
-        if (hi - lo < 1e-15) break;
-    }
-    return hi;
+    const AngleLevel level = {model, z0, c2, c3, offset};
+    return illinois(angle_level, &level, g0, g1, tau_max);
 }
 
 /* The δ events of the phase: levels of u (relative to u0 = r->w0, unwrapped in the step) */
