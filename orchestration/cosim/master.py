@@ -339,15 +339,8 @@ def run(
         progress(k, n)
     if timed and k:
         in_slaves = spent[0]
-    return RunResult(
-        trace=rows[:n_rec],
-        steps_done=k,
-        wall_s=clock() - wall0,
-        time_in_slaves_s=in_slaves,
-        error=error,
-        plant_events=list(getattr(plant_slave, "events", []) or []),
-        controller_events=list(getattr(controller_slave, "events", []) or []),
-    )
+    return _result(rows[:n_rec], k, clock() - wall0, error, plant_slave, controller_slave,
+                   in_slaves)  # fmt: skip
 
 
 def _run_multirate(scenario: Scenario, plant, controller, progress, rows) -> RunResult:
@@ -432,15 +425,7 @@ def _run_multirate(scenario: Scenario, plant, controller, progress, rows) -> Run
         _terminate(plant, controller)
     if progress is not None:
         progress(j, n)
-    return RunResult(
-        trace=rows[:n_rec],
-        steps_done=j,
-        wall_s=clock() - wall0,
-        time_in_slaves_s=0.0,
-        error=error,
-        plant_events=list(getattr(plant_slave, "events", []) or []),
-        controller_events=list(getattr(controller_slave, "events", []) or []),
-    )
+    return _result(rows[:n_rec], j, clock() - wall0, error, plant_slave, controller_slave)
 
 
 def _run_aligned(scenario: Scenario, plant, controller, progress, rows) -> RunResult:
@@ -542,16 +527,8 @@ def _run_aligned(scenario: Scenario, plant, controller, progress, rows) -> RunRe
         _terminate(plant, controller)
     if progress is not None:
         progress(k, n)
-    return RunResult(
-        trace=rows[:n_rec],
-        steps_done=k,
-        wall_s=clock() - wall0,
-        time_in_slaves_s=0.0,
-        error=error,
-        plant_events=list(getattr(plant_slave, "events", []) or []),
-        controller_events=list(getattr(controller_slave, "events", []) or []),
-        event_rows=np.array(events).reshape(-1, width),
-    )
+    return _result(rows[:n_rec], k, clock() - wall0, error, plant_slave, controller_slave,
+                   event_rows=np.array(events).reshape(-1, width))  # fmt: skip
 
 
 def _segment_loop(plant, controller, jacobi: bool, plant_first: bool, t0: float, h: float,
@@ -569,6 +546,30 @@ def _segment_loop(plant, controller, jacobi: bool, plant_first: bool, t0: float,
         scheme = segment_loop.PLANT_FIRST if plant_first else segment_loop.CONTROLLER_FIRST
     return segment_loop.for_run(plant, controller, scheme, t0, h, signals, rows, gather_p,
                                 gather_c, _PLANT_SLICE.start, _CTL_SLICE.start)  # fmt: skip
+
+
+def _result(
+    trace: np.ndarray,
+    steps: int,
+    wall_s: float,
+    error: Exception | None,
+    plant_slave,
+    controller_slave,
+    in_slaves: float = 0.0,
+    event_rows: np.ndarray | None = None,
+) -> RunResult:
+    """A loop's RunResult: its recorded rows and timing, with each slave's own event log (a
+    slave without one: None → [])."""
+    return RunResult(
+        trace=trace,
+        steps_done=steps,
+        wall_s=wall_s,
+        time_in_slaves_s=in_slaves,
+        error=error,
+        plant_events=list(getattr(plant_slave, "events", []) or []),
+        controller_events=list(getattr(controller_slave, "events", []) or []),
+        event_rows=event_rows,
+    )
 
 
 def recorded(rows: np.ndarray) -> int:
