@@ -29,6 +29,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -145,6 +146,20 @@ _ZIP_DATE = (2024, 1, 1, 0, 0, 0)
 
 
 @dataclass(frozen=True)
+class Standard:
+    """What an FMU's binary and file depend on the FMI standard for (FMI2 here, FMI3 in
+    camt.fmus.build_fmi3): the rest of compiling and packing is the same."""
+
+    label: str  # in messages: "FMI 2"
+    exports: str  # the linker version script: only this standard's functions exported
+    platform: Callable[[], tuple[str, str]]  # () -> (binaries folder, library suffix)
+    file_suffix: str = ""  # what the FMU's file name adds to the model identifier
+
+    def fmu_name(self, model: str) -> str:
+        return f"{model}{self.file_suffix}.fmu"
+
+
+@dataclass(frozen=True)
 class NativeFmuSpec:
     """A native FMU: a C core, its glue onto model.h, the generated tables."""
 
@@ -238,15 +253,21 @@ def platform_folder() -> tuple[str, str]:
                        "(compile sources/ with the FMU's buildDescription instead)")  # fmt: skip
 
 
-def compile_binary(sources: Path, c_files: list[str], model: str, out: Path) -> Path:
-    """Compile `c_files` of the folder `sources` into the FMU binary `out`."""
+FMI2 = Standard("FMI 2", VERSION_SCRIPT, platform_folder)
+
+
+def compile_binary(sources: Path, c_files: list[str], model: str, out: Path,
+                   standard: Standard | None = None) -> Path:  # fmt: skip
+    """Compile `c_files` of the folder `sources` into the FMU binary `out`, exporting only
+    the functions of `standard` (default FMI2)."""
     from camt.native import build as core_build
 
+    standard = standard or FMI2
     cc = core_build.compiler()
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"camt_{model}_link_") as tmp:
         script = Path(tmp) / "exports.map"
-        script.write_text(VERSION_SCRIPT)
+        script.write_text(standard.exports)
         link = ["-shared"]
         if platform.system() == "Linux":
             link += [f"-Wl,--version-script={script}", "-Wl,-z,defs"]
@@ -255,7 +276,7 @@ def compile_binary(sources: Path, c_files: list[str], model: str, out: Path) -> 
         proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise core_build.NativeBuildError(
-            f"compiling {model} failed:\n{' '.join(cmd)}\n{proc.stderr}"
+            f"compiling {model} ({standard.label}) failed:\n{' '.join(cmd)}\n{proc.stderr}"
         )
     return out
 
@@ -271,7 +292,7 @@ def build_native(spec: NativeFmuSpec, out: Path) -> Path:
     c_files = sorted(n for n in sources if n.endswith(".c"))
     sources["buildDescription.xml"] = native_codegen.build_description_xml(component, c_files)
     xml = native_codegen.model_description_xml(component, guid, VERSION, c_files)
-    return _pack(spec.model, sources, c_files, xml, out)
+    return pack(spec.model, sources, c_files, xml, out)
 
 
 def build_driver(tables, out: Path) -> Path:
@@ -297,14 +318,16 @@ def build_driver(tables, out: Path) -> Path:
     c_files = sorted(n for n in sources if n.endswith(".c"))
     sources["buildDescription.xml"] = native_codegen.build_description_xml(component, c_files)
     xml = native_codegen.model_description_xml(component, guid, VERSION, c_files)
-    return _pack(component.model, sources, c_files, xml, Path(out))
+    return pack(component.model, sources, c_files, xml, Path(out))
 
 
-def _pack(model: str, sources: dict[str, bytes], c_files: list[str], xml: bytes,
-          out: Path) -> Path:  # fmt: skip
-    """Compile `c_files` of `sources` and write out/<model>.fmu (modelDescription, binary,
-    sources/), byte-reproducibly; return its path."""
-    folder, suffix = platform_folder()
+def pack(model: str, sources: dict[str, bytes], c_files: list[str], xml: bytes, out: Path,
+         standard: Standard | None = None) -> Path:  # fmt: skip
+    """Compile `c_files` of `sources` and write the FMU of `standard` (default FMI2; file name:
+    Standard.fmu_name) into `out` — modelDescription, binary, sources/ —, byte-reproducibly;
+    return its path."""
+    standard = standard or FMI2
+    folder, suffix = standard.platform()
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"camt_{model}_") as tmp:
         stage = Path(tmp)
@@ -313,12 +336,13 @@ def _pack(model: str, sources: dict[str, bytes], c_files: list[str], xml: bytes,
         for name, data in sources.items():
             (src / name).write_bytes(data)
         binary = compile_binary(src, c_files, model,
-                                stage / "binaries" / folder / f"{model}{suffix}")  # fmt: skip
+                                stage / "binaries" / folder / f"{model}{suffix}",
+                                standard)  # fmt: skip
         entries = {"modelDescription.xml": xml,
                    f"binaries/{folder}/{binary.name}": binary.read_bytes()}  # fmt: skip
         entries.update({f"sources/{name}": sources[name] for name in sorted(sources)})
-        fmu = out / f"{model}.fmu"
-        tmp_fmu = out / f".{model}.fmu.{os.getpid()}.tmp"
+        fmu = out / standard.fmu_name(model)
+        tmp_fmu = out / f".{fmu.name}.{os.getpid()}.tmp"
         with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as z:
             for name, data in entries.items():
                 info = zipfile.ZipInfo(name, _ZIP_DATE)

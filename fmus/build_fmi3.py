@@ -22,12 +22,8 @@ the sources with it, e.g. ``fmpy.build.build_platform_binary``). Each FMU is che
 from __future__ import annotations
 
 import argparse
-import os
 import platform
-import subprocess
 import sys
-import tempfile
-import zipfile
 from pathlib import Path
 
 from camt import paths
@@ -43,7 +39,7 @@ SUFFIX = "-fmi3"
 
 
 def fmu_name(model: str) -> str:
-    return f"{model}{SUFFIX}.fmu"
+    return FMI3.fmu_name(model)
 
 
 def platform_tuple() -> tuple[str, str]:
@@ -59,6 +55,9 @@ def platform_tuple() -> tuple[str, str]:
                        "(compile sources/ with the FMU's buildDescription instead)")  # fmt: skip
 
 
+FMI3 = build.Standard("FMI 3", VERSION_SCRIPT, platform_tuple, SUFFIX)
+
+
 def fmi3_sources(spec: build.NativeFmuSpec) -> dict[str, bytes]:
     """{file name in sources/: content}: what the FMI 2 FMU of `spec` is compiled from (core,
     glue, camt_common.h, the port header) with the FMI 3 layer in place of the FMI 2 one."""
@@ -72,29 +71,6 @@ def fmi3_sources(spec: build.NativeFmuSpec) -> dict[str, bytes]:
     return files
 
 
-def compile_binary(sources: Path, c_files: list[str], model: str, out: Path) -> Path:
-    """Compile `c_files` of the folder `sources` into the FMU binary `out` (the flags of
-    :func:`camt.fmus.build.compile_binary`; only fmi3* exported)."""
-    from camt.native import build as core_build
-
-    cc = core_build.compiler()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix=f"camt_{model}_fmi3_link_") as tmp:
-        script = Path(tmp) / "exports.map"
-        script.write_text(VERSION_SCRIPT)
-        link = ["-shared"]
-        if platform.system() == "Linux":
-            link += [f"-Wl,--version-script={script}", "-Wl,-z,defs"]
-        cmd = [cc, *core_build.CFLAGS, *build.FMU_CFLAGS, f"-I{sources}",
-               *(str(sources / f) for f in c_files), *link, "-o", str(out), "-lm"]  # fmt: skip
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise core_build.NativeBuildError(
-            f"compiling {model} (FMI 3) failed:\n{' '.join(cmd)}\n{proc.stderr}"
-        )
-    return out
-
-
 def build_native(spec: build.NativeFmuSpec, out: Path) -> Path:
     """Build the FMI 3 FMU of `spec` as out/<model>-fmi3.fmu; return its path."""
     component = spec.codegen_component
@@ -106,35 +82,7 @@ def build_native(spec: build.NativeFmuSpec, out: Path) -> Path:
     c_files = sorted(n for n in sources if n.endswith(".c"))
     sources["buildDescription.xml"] = native_codegen.build_description_xml(component, c_files)
     xml = model_description_fmi3.model_description_xml(component, guid, build.VERSION)
-    return _pack(spec.model, sources, c_files, xml, Path(out))
-
-
-def _pack(model: str, sources: dict[str, bytes], c_files: list[str], xml: bytes,
-          out: Path) -> Path:  # fmt: skip
-    """Compile and write out/<model>-fmi3.fmu byte-reproducibly (as camt.fmus.build does)."""
-    folder, suffix = platform_tuple()
-    out.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix=f"camt_{model}_fmi3_") as tmp:
-        stage = Path(tmp)
-        src = stage / "sources"
-        src.mkdir()
-        for name, data in sources.items():
-            (src / name).write_bytes(data)
-        binary = compile_binary(src, c_files, model,
-                                stage / "binaries" / folder / f"{model}{suffix}")  # fmt: skip
-        entries = {"modelDescription.xml": xml,
-                   f"binaries/{folder}/{binary.name}": binary.read_bytes()}  # fmt: skip
-        entries.update({f"sources/{name}": sources[name] for name in sorted(sources)})
-        fmu = out / fmu_name(model)
-        tmp_fmu = out / f".{fmu.name}.{os.getpid()}.tmp"
-        with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as z:
-            for name, data in entries.items():
-                info = zipfile.ZipInfo(name, build._ZIP_DATE)
-                info.compress_type = zipfile.ZIP_DEFLATED
-                info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
-                z.writestr(info, data)
-        tmp_fmu.replace(fmu)
-    return fmu
+    return build.pack(spec.model, sources, c_files, xml, Path(out), FMI3)
 
 
 def build_all(out: Path, only: list[str] | None = None) -> list[Path]:
