@@ -7,38 +7,21 @@
  * the round trip changed anything. Only libc and libdl.
  *
  *   native_host_fmi3 PLANT_DIR CONTROLLER_DIR OUT.csv --step H --stop T --torque-demand D
- *                    [--shift AT:GEAR]... [--state-at K] [--set plant.NAME=VALUE]...
+ *                    [--shift AT:GEAR]... [--grade G] [--state-at K] [--platform TUPLE]
+ *                    [--set plant.NAME=VALUE]...
  *
  * Exit status: 0 done, 1 an FMU call failed (status worse than fmi3Warning), 2 bad usage. */
 #include <dlfcn.h>
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
 
 #include "fmi3Functions.h"
-
-#define MAX_VARS 256
-#define MAX_SHIFTS 16
-#define MAX_SETS 64
-
-typedef struct {
-    char name[64];
-    fmi3ValueReference vr;
-    char causality[16];
-    char type[16];
-} Var;
+#include "host_common.h"
 
 typedef struct {
     const char *dir;
     char id[64], token[80];
     void *lib;
     fmi3Instance c;
-    int n_vars;
-    Var vars[MAX_VARS];
-    int n_out, out[MAX_VARS]; /* indices into vars */
-    int n_in, in[MAX_VARS];
-    double y[MAX_VARS]; /* output values, by output position */
+    Ports ports;
     fmi3InstantiateCoSimulationTYPE *instantiate;
     fmi3FreeInstanceTYPE *free_instance;
     fmi3EnterInitializationModeTYPE *enter;
@@ -57,47 +40,10 @@ typedef struct {
     fmi3DeserializeFMUStateTYPE *deserialize;
 } Fmu;
 
-static void die(int code, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vfprintf(stderr, fmt, ap);
-    va_end(ap);
-    fputc('\n', stderr);
-    exit(code);
-}
-
 static void log_message(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category,
                         fmi3String message) {
     fprintf(stderr, "[%s] %d %s: %s\n", (const char *)env, (int)status,
             category ? category : "", message);
-}
-
-static char *read_file(const char *path) {
-    FILE *f = fopen(path, "rb");
-    if (!f) die(2, "cannot open %s", path);
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *text = malloc((size_t)n + 1);
-    if (!text || fread(text, 1, (size_t)n, f) != (size_t)n) die(2, "cannot read %s", path);
-    text[n] = '\0';
-    fclose(f);
-    return text;
-}
-
-/* The value of attribute `name` in the element starting at `p` (up to its '>'). */
-static int attribute(const char *p, const char *name, char *out, size_t n) {
-    const char *end = strchr(p, '>');
-    char key[64];
-    snprintf(key, sizeof key, " %s=\"", name);
-    const char *a = strstr(p, key);
-    if (!a || (end && a > end)) return 0;
-    a += strlen(key);
-    const char *b = strchr(a, '"');
-    size_t len = (size_t)(b - a) < n - 1 ? (size_t)(b - a) : n - 1;
-    memcpy(out, a, len);
-    out[len] = '\0';
-    return 1;
 }
 
 static void *symbol(Fmu *f, const char *name) {
@@ -121,21 +67,10 @@ static void load(Fmu *f, const char *dir, const char *platform) {
     *end = '\0';
     /* the variables are the elements <Float64 …>, <Int32 …>, <Boolean …> of ModelVariables */
     for (const char *p = strchr(vars + 1, '<'); p; p = strchr(p + 1, '<')) {
-        Var *v = &f->vars[f->n_vars];
-        char vr[32];
-        if (sscanf(p + 1, "%15[A-Za-z0-9]", v->type) != 1 || v->type[0] == '/') continue;
-        if (strcmp(v->type, "Float64") && strcmp(v->type, "Int32") && strcmp(v->type, "Boolean"))
-            continue;
-        if (f->n_vars == MAX_VARS) die(2, "too many variables");
-        if (!attribute(p, "name", v->name, sizeof v->name) ||
-            !attribute(p, "valueReference", vr, sizeof vr))
-            die(2, "%s: a variable without name or valueReference", path);
-        v->vr = (fmi3ValueReference)strtoul(vr, NULL, 10);
-        if (!attribute(p, "causality", v->causality, sizeof v->causality))
-            strcpy(v->causality, "local");
-        if (!strcmp(v->causality, "output")) f->out[f->n_out++] = f->n_vars;
-        if (!strcmp(v->causality, "input")) f->in[f->n_in++] = f->n_vars;
-        f->n_vars++;
+        char type[16];
+        if (sscanf(p + 1, "%15[A-Za-z0-9]", type) != 1 || type[0] == '/') continue;
+        if (strcmp(type, "Float64") && strcmp(type, "Int32") && strcmp(type, "Boolean")) continue;
+        add_var(&f->ports, p, type, path);
     }
     free(xml);
     snprintf(path, sizeof path, "%s/binaries/%s/%s.so", dir, platform, f->id);
@@ -163,12 +98,6 @@ static void check(const Fmu *f, fmi3Status s, const char *call, double t) {
     if (s > fmi3Warning) die(1, "%s: %s at t = %.17g returned status %d", f->id, call, t, (int)s);
 }
 
-static const Var *find(const Fmu *f, const char *name) {
-    for (int k = 0; k < f->n_vars; k++)
-        if (!strcmp(f->vars[k].name, name)) return &f->vars[k];
-    return NULL;
-}
-
 static void set_value(Fmu *f, const Var *v, double x, double t) {
     if (!strcmp(v->type, "Float64")) {
         check(f, f->set_float64(f->c, &v->vr, 1, &x, 1), "fmi3SetFloat64", t);
@@ -181,50 +110,26 @@ static void set_value(Fmu *f, const Var *v, double x, double t) {
 }
 
 static void read_outputs(Fmu *f, double t) {
-    for (int k = 0; k < f->n_out; k++) {
-        const Var *v = &f->vars[f->out[k]];
+    Ports *ports = &f->ports;
+    for (int k = 0; k < ports->n_out; k++) {
+        const Var *v = &ports->vars[ports->out[k]];
         if (!strcmp(v->type, "Float64")) {
-            check(f, f->get_float64(f->c, &v->vr, 1, &f->y[k], 1), "fmi3GetFloat64", t);
+            check(f, f->get_float64(f->c, &v->vr, 1, &ports->y[k], 1), "fmi3GetFloat64", t);
         } else {
             fmi3Int32 i;
             check(f, f->get_int32(f->c, &v->vr, 1, &i, 1), "fmi3GetInt32", t);
-            f->y[k] = i;
+            ports->y[k] = i;
         }
     }
 }
 
-static int output_of(const Fmu *other, const char *name, double *x) {
-    for (int k = 0; k < other->n_out; k++)
-        if (!strcmp(other->vars[other->out[k]].name, name)) {
-            *x = other->y[k];
-            return 1;
-        }
-    return 0;
-}
-
-typedef struct {
-    double demand;
-    int n_shifts;
-    double shift_at[MAX_SHIFTS];
-    int shift_gear[MAX_SHIFTS];
-    int request;
-} Driver;
-
-static int gear_request(Driver *d, double t) { /* orchestration/scenario/driver.py, timed requests */
-    for (int k = 0; k < d->n_shifts; k++)
-        if (d->shift_at[k] <= t + 1e-12) d->request = d->shift_gear[k];
-    return d->request;
-}
-
 static void set_inputs(Fmu *f, const Fmu *other, const Driver *d, int request, double t) {
-    for (int k = 0; k < f->n_in; k++) {
-        const Var *v = &f->vars[f->in[k]];
+    for (int k = 0; k < f->ports.n_in; k++) {
+        const Var *v = &f->ports.vars[f->ports.in[k]];
         double x;
-        if (output_of(other, v->name, &x)) set_value(f, v, x, t);
-        else if (!strcmp(v->name, "torque_demand")) set_value(f, v, d->demand, t);
-        else if (!strcmp(v->name, "gear_request")) set_value(f, v, request, t);
-        else if (!strcmp(v->name, "road_grade")) set_value(f, v, 0.0, t);
-        else die(2, "%s: input %s is connected to nothing", f->id, v->name);
+        if (!output_of(&other->ports, v->name, &x) && !external(d, v->name, request, &x))
+            die(2, "%s: input %s is connected to nothing", f->id, v->name);
+        set_value(f, v, x, t);
     }
 }
 
@@ -251,39 +156,28 @@ static void state_round_trip(Fmu *f, double t) {
 }
 
 static void record(FILE *out, double t, const Fmu *p, const Fmu *c) {
-    fprintf(out, "%.17g", t);
-    for (int k = 0; k < p->n_out; k++) fprintf(out, ",%.17g", p->y[k]);
-    for (int k = 0; k < c->n_out; k++) fprintf(out, ",%.17g", c->y[k]);
+    write_outputs(out, t, &p->ports, &c->ports);
     fputc('\n', out);
 }
 
 int main(int argc, char **argv) {
     if (argc < 4) die(2, "usage: native_host_fmi3 PLANT_DIR CONTROLLER_DIR OUT.csv --step H "
-                         "--stop T --torque-demand D [--shift AT:GEAR]... [--state-at K] "
-                         "[--platform TUPLE] [--set fmu.NAME=V]...");
+                         "--stop T --torque-demand D [--shift AT:GEAR]... [--grade G] "
+                         "[--state-at K] [--platform TUPLE] [--set fmu.NAME=V]...");
     static Fmu plant, controller;
-    Driver d = {0};
-    double h = 1e-4, stop = 1.0;
+    Options o = {.h = 1e-4, .stop = 1.0};
     long state_at = -1;
     const char *platform = "x86_64-linux";
-    const char *sets[MAX_SETS];
-    int n_sets = 0;
     for (int k = 4; k < argc; k++) {
         const char *a = argv[k], *v = k + 1 < argc ? argv[k + 1] : NULL;
         if (!v) die(2, "%s needs a value", a);
-        if (!strcmp(a, "--step")) h = strtod(v, NULL);
-        else if (!strcmp(a, "--stop")) stop = strtod(v, NULL);
-        else if (!strcmp(a, "--torque-demand")) d.demand = strtod(v, NULL);
-        else if (!strcmp(a, "--state-at")) state_at = strtol(v, NULL, 10);
+        if (!strcmp(a, "--state-at")) state_at = strtol(v, NULL, 10);
         else if (!strcmp(a, "--platform")) platform = v;
-        else if (!strcmp(a, "--shift") && d.n_shifts < MAX_SHIFTS) {
-            if (sscanf(v, "%lf:%d", &d.shift_at[d.n_shifts], &d.shift_gear[d.n_shifts]) != 2)
-                die(2, "--shift AT:GEAR, not %s", v);
-            d.n_shifts++;
-        } else if (!strcmp(a, "--set") && n_sets < MAX_SETS) sets[n_sets++] = v;
-        else die(2, "unknown option %s", a);
+        else if (!common_option(&o, a, v)) die(2, "unknown option %s", a);
         k++;
     }
+    Driver d = o.d;
+    double h = o.h, stop = o.stop;
     load(&plant, argv[1], platform);
     load(&controller, argv[2], platform);
     Fmu *fmus[2] = {&plant, &controller};
@@ -299,16 +193,11 @@ int main(int argc, char **argv) {
         if (!f->c) die(1, "%s: fmi3InstantiateCoSimulation returned NULL", f->id);
         check(f, f->enter(f->c, fmi3False, 0.0, t0, fmi3True, stop),
               "fmi3EnterInitializationMode", t0);
-        for (int k = 0; k < n_sets; k++) {
-            size_t len = strlen(roles[j]);
-            if (strncmp(sets[k], roles[j], len) || sets[k][len] != '.') continue;
-            char name[64];
-            const char *eq = strchr(sets[k], '=');
-            if (!eq) die(2, "--set fmu.NAME=VALUE, not %s", sets[k]);
-            snprintf(name, sizeof name, "%.*s", (int)(eq - sets[k] - len - 1), sets[k] + len + 1);
-            const Var *v = find(f, name);
-            if (!v) die(2, "%s has no variable %s", f->id, name);
-            set_value(f, v, strtod(eq + 1, NULL), t0);
+        for (int k = 0; k < o.n_sets; k++) {
+            const Var *v;
+            double value;
+            if (set_for(&f->ports, f->id, o.sets[k], roles[j], &v, &value))
+                set_value(f, v, value, t0);
         }
         if (j == 1) /* the plant's outputs at t0 reach the controller (exchange) */
             set_inputs(&controller, &plant, &d, gear_request(&d, t0), t0);
@@ -317,10 +206,7 @@ int main(int argc, char **argv) {
     }
     FILE *out = fopen(argv[3], "w");
     if (!out) die(2, "cannot write %s", argv[3]);
-    fprintf(out, "time");
-    for (int j = 0; j < 2; j++)
-        for (int k = 0; k < fmus[j]->n_out; k++)
-            fprintf(out, ",%s", fmus[j]->vars[fmus[j]->out[k]].name);
+    write_output_names(out, &plant.ports, &controller.ports);
     fputc('\n', out);
     record(out, t0, &plant, &controller);
     for (long k = 0; k < n; k++) {
