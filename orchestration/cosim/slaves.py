@@ -20,6 +20,7 @@ import math
 import platform
 import shutil
 import sys
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -501,6 +502,18 @@ def _remove_extractions() -> None:
         shutil.rmtree(folder, ignore_errors=True)
 
 
+#: FmuSlave's per-step calls by FMI version: set Real, set Integer, doStep, get Real, get Integer
+_HOT_CALLS = {
+    2: ("fmi2SetReal", "fmi2SetInteger", "fmi2DoStep", "fmi2GetReal", "fmi2GetInteger"),
+    3: ("fmi3SetFloat64", "fmi3SetInt32", "fmi3DoStep", "fmi3GetFloat64", "fmi3GetInt32"),
+}
+#: the calls as the hot path's errors name them: the inputs' set, the Real get, the Integer get
+_HOT_NAMES = {
+    2: ("setReal/setInteger", "getReal", "getInteger"),
+    3: ("setFloat64/setInt32", "getFloat64", "getInt32"),
+}
+
+
 class _StatusError(Exception):
     """A failing FMI status returned on the hot path (same role as fmpy's FMICallException)."""
 
@@ -752,42 +765,46 @@ class FmuSlave:
         self.step, self.advance = step, advance
 
     def _bind_hot_path(self) -> None:
-        """The per-step calls: the fmi2 functions with prebuilt ctypes arguments.
+        """The per-step calls: the fmi2 functions (FMI 3: fmi3SetFloat64 / fmi3SetInt32 /
+        fmi3DoStep / fmi3GetFloat64 / fmi3GetInt32) with prebuilt ctypes arguments.
 
         Fresh function objects over the same library handle without argtypes (fmpy's carry
         argtypes, whose conversion costs per call), called with ctypes values made once:
-        the instance, value-reference arrays, counts and buffer addresses. fmi2DoStep keeps
-        argtypes for its two doubles. Every status is checked (anything worse than Warning
-        fails); the heartbeat gets the call's code before each call.
+        the instance, value-reference arrays, counts and buffer addresses, bound to each
+        set and get call once (an FMI 3 one takes the count again, as nValues). doStep keeps
+        argtypes for its two doubles (FMI 3: and its out-arguments). Every status is checked
+        (anything worse than Warning fails); the heartbeat gets the call's code before each
+        call. Both standards share the buffers, the set-on-change of the Integer inputs and
+        the status rule; fmi3DoStep's out-arguments are checked every step:
+        terminateSimulation is a failure, and so is an early return the master did not allow.
         """
-        if self.fmi_version == 3:
-            self._bind_hot_path_fmi3()
-            self._scatter_absent()
-            return
+        fmi3 = self.fmi_version == 3
         fmu = self._fmu
         lib = ctypes.CDLL(fmu.dll._name, handle=fmu.dll._handle)
         comp = ctypes.c_void_p(fmu.component)
-        set_real, set_int = lib.fmi2SetReal, lib.fmi2SetInteger
-        get_real, get_int = lib.fmi2GetReal, lib.fmi2GetInteger
-        do_step = lib.fmi2DoStep
-        do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+        calls = _HOT_CALLS[self.fmi_version]
+        set_real, set_int, do_step, get_real, get_int = (getattr(lib, c) for c in calls)
         for fn in (set_real, set_int, get_real, get_int, do_step):
             fn.restype = ctypes.c_int
-        size = ctypes.c_size_t
         n_in_real, n_in_int = self._n_in_real, len(self._vr_in_int)
         n_out_real, n_out_int = self._n_out_real, len(self._vr_out_int)
-        c_n_in_real, c_n_in_int = size(n_in_real), size(n_in_int)
-        c_n_out_real, c_n_out_int = size(n_out_real), size(n_out_int)
-        vr_in_real, vr_in_int = _pointer(self._vr_in_real), _pointer(self._vr_in_int)
-        vr_out_real, vr_out_int = _pointer(self._vr_out_real), _pointer(self._vr_out_int)
         inputs, outputs = self.inputs, self._read
-        in_real = _pointer(inputs)  # the Real inputs lead the input buffer
         int_inputs = inputs[n_in_real:]
         in_int_buf = self._in_int
-        in_int = _pointer(in_int_buf)
-        out_real = _pointer(outputs)
         out_int_buf = self._out_int
-        out_int = ctypes.cast(out_int_buf, ctypes.c_void_p)
+
+        def bound(fn, vr: np.ndarray, n: int, buffer: ctypes.c_void_p) -> partial:
+            """fn with all its arguments: (instance, value references, count, buffer), and for
+            FMI 3 nValues (= the count: every port is a scalar)."""
+            count = ctypes.c_size_t(n)
+            return partial(fn, comp, _pointer(vr), count, buffer, *((count,) if fmi3 else ()))
+
+        # the Real inputs lead the input buffer
+        set_reals = bound(set_real, self._vr_in_real, n_in_real, _pointer(inputs))
+        set_ints = bound(set_int, self._vr_in_int, n_in_int, _pointer(in_int_buf))
+        get_reals = bound(get_real, self._vr_out_real, n_out_real, _pointer(outputs))
+        out_int = ctypes.cast(out_int_buf, ctypes.c_void_p)  # a ctypes array: its address
+        get_ints = bound(get_int, self._vr_out_int, n_out_int, out_int)
         positions = self._out_int_positions
         single = int(positions[0]) if n_out_int == 1 else None
         put = outputs.put
@@ -795,130 +812,8 @@ class FmuSlave:
         isfinite = math.isfinite
         # the heartbeat (see Heartbeat): the call's code before each call, the time per step
         hb, code0, t_slot = self._hb, self._code0, 1 + self._slot
-        c_set_real, c_set_int = code0 + _CALL["fmi2SetReal"], code0 + _CALL["fmi2SetInteger"]
-        c_do_step, c_get_real = code0 + _CALL["fmi2DoStep"], code0 + _CALL["fmi2GetReal"]
-        c_get_int = code0 + _CALL["fmi2GetInteger"]
-        dead, fail, name = self._dead, self._fail, self.name
-        last_ints = [None]
-
-        def push_status() -> int:
-            """Set the inputs: 0 (or Warning) on success, else the failing status."""
-            if n_in_real:
-                hb[0] = c_set_real
-                status = set_real(comp, vr_in_real, c_n_in_real, in_real)
-                if status > 1:
-                    return status
-            if n_in_int:
-                key = int_inputs.tobytes()
-                if key != last_ints[0]:  # gears and requests rarely change: set on change
-                    in_int_buf[:] = int_inputs
-                    hb[0] = c_set_int
-                    status = set_int(comp, vr_in_int, c_n_in_int, in_int)
-                    last_ints[0] = key
-                    if status > 1:
-                        return status
-            return 0
-
-        def read_status() -> tuple[int, str]:
-            """Get the outputs into `outputs`: (0, "") or (failing status, call)."""
-            if n_out_real:
-                hb[0] = c_get_real
-                status = get_real(comp, vr_out_real, c_n_out_real, out_real)
-                if status > 1:
-                    return status, "getReal"
-            if n_out_int:
-                hb[0] = c_get_int
-                status = get_int(comp, vr_out_int, c_n_out_int, out_int)
-                if status > 1:
-                    return status, "getInteger"
-                if single is not None:
-                    outputs[single] = out_int_buf[0]
-                else:
-                    put(positions, out_int_buf[:n_out_int])
-            return 0, ""
-
-        def push() -> None:
-            if dead[0]:
-                raise SlaveError(name, "setReal/setInteger", hb[t_slot], "refused",
-                                 "the instance returned Fatal")  # fmt: skip
-            status = push_status()
-            if status:  # at the last communication point (the heartbeat's time of this FMU)
-                fail("setReal/setInteger", hb[t_slot], _StatusError(status))
-
-        def step_and_read(t: float, h: float) -> None:
-            if dead[0]:
-                raise SlaveError(name, "doStep", t, "refused", "the instance returned Fatal")
-            hb[0] = c_do_step
-            status = do_step(comp, t, h, 1)
-            if status > 1:
-                fail("doStep", t, _StatusError(status))
-            status, call = read_status()
-            if status:
-                fail(call, t, _StatusError(status))
-            hb[t_slot] = t + h
-            if not isfinite(sum(values())):  # one test per step; which port only if it fails
-                self._check_finite("fmi2DoStep", t)
-
-        def push_step_and_read(t: float, h: float) -> None:
-            if dead[0]:
-                raise SlaveError(name, "doStep", t, "refused", "the instance returned Fatal")
-            status = push_status()
-            if status:
-                fail("setReal/setInteger", hb[t_slot], _StatusError(status))
-            step_and_read(t, h)
-
-        self._push_status, self._read_status = push_status, read_status
-        # (a Python stack at a crash in the FMU names these: the step and its read)
-        self.push, self.step, self.advance = push, step_and_read, push_step_and_read
-        self._bind_native_exchange(lib, comp)
-        self._scatter_absent()
-
-    def _bind_hot_path_fmi3(self) -> None:
-        """The per-step calls of an FMI 3 FMU: fmi3SetFloat64 / fmi3SetInt32 /
-        fmi3DoStep / fmi3GetFloat64 / fmi3GetInt32 with prebuilt ctypes arguments, as
-        :meth:`_bind_hot_path` does for FMI 2 (same buffers, same set-on-change of the
-        Integer inputs, same status rule: anything worse than Warning fails). fmi3DoStep's
-        out-arguments are checked every step: terminateSimulation is a failure, and so is an
-        early return the master did not allow."""
-        fmu = self._fmu
-        lib = ctypes.CDLL(fmu.dll._name, handle=fmu.dll._handle)
-        inst = ctypes.c_void_p(fmu.component)
-        set_real, set_int = lib.fmi3SetFloat64, lib.fmi3SetInt32
-        get_real, get_int = lib.fmi3GetFloat64, lib.fmi3GetInt32
-        do_step = lib.fmi3DoStep
-        p_bool, p_double = ctypes.POINTER(ctypes.c_bool), ctypes.POINTER(ctypes.c_double)
-        do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
-                            p_bool, p_bool, p_bool, p_double)  # fmt: skip
-        for fn in (set_real, set_int, get_real, get_int, do_step):
-            fn.restype = ctypes.c_int
-        size = ctypes.c_size_t
-        n_in_real, n_in_int = self._n_in_real, len(self._vr_in_int)
-        n_out_real, n_out_int = self._n_out_real, len(self._vr_out_int)
-        c_n_in_real, c_n_in_int = size(n_in_real), size(n_in_int)
-        c_n_out_real, c_n_out_int = size(n_out_real), size(n_out_int)
-        vr_in_real, vr_in_int = _pointer(self._vr_in_real), _pointer(self._vr_in_int)
-        vr_out_real, vr_out_int = _pointer(self._vr_out_real), _pointer(self._vr_out_int)
-        inputs, outputs = self.inputs, self._read
-        in_real = _pointer(inputs)  # the Real inputs lead the input buffer
-        int_inputs = inputs[n_in_real:]
-        in_int_buf = self._in_int
-        in_int = _pointer(in_int_buf)
-        out_real = _pointer(outputs)
-        out_int_buf = self._out_int
-        out_int = ctypes.cast(out_int_buf, ctypes.c_void_p)
-        positions = self._out_int_positions
-        put = outputs.put
-        values = outputs.tolist
-        isfinite = math.isfinite
-        event, terminate = ctypes.c_bool(), ctypes.c_bool()
-        early, last_time = ctypes.c_bool(), ctypes.c_double()
-        r_event, r_terminate = ctypes.byref(event), ctypes.byref(terminate)
-        r_early, r_last = ctypes.byref(early), ctypes.byref(last_time)
-        self._step_flags = (event, terminate, early, last_time)
-        hb, code0, t_slot = self._hb, self._code0, 1 + self._slot
-        c_set_real, c_set_int = code0 + _CALL["fmi3SetFloat64"], code0 + _CALL["fmi3SetInt32"]
-        c_do_step, c_get_real = code0 + _CALL["fmi3DoStep"], code0 + _CALL["fmi3GetFloat64"]
-        c_get_int = code0 + _CALL["fmi3GetInt32"]
+        c_set_real, c_set_int, c_do_step, c_get_real, c_get_int = (code0 + _CALL[c] for c in calls)
+        setting, getting_real, getting_int = _HOT_NAMES[self.fmi_version]
         dead, fail, name = self._dead, self._fail, self.name
         allow_early = self.early_return
         last_ints = [None]
@@ -927,7 +822,7 @@ class FmuSlave:
             """Set the inputs: 0 (or Warning) on success, else the failing status."""
             if n_in_real:
                 hb[0] = c_set_real
-                status = set_real(inst, vr_in_real, c_n_in_real, in_real, c_n_in_real)
+                status = set_reals()
                 if status > 1:
                     return status
             if n_in_int:
@@ -935,7 +830,7 @@ class FmuSlave:
                 if key != last_ints[0]:  # gears and requests rarely change: set on change
                     in_int_buf[:] = int_inputs
                     hb[0] = c_set_int
-                    status = set_int(inst, vr_in_int, c_n_in_int, in_int, c_n_in_int)
+                    status = set_ints()
                     last_ints[0] = key
                     if status > 1:
                         return status
@@ -945,70 +840,104 @@ class FmuSlave:
             """Get the outputs into `outputs`: (0, "") or (failing status, call)."""
             if n_out_real:
                 hb[0] = c_get_real
-                status = get_real(inst, vr_out_real, c_n_out_real, out_real, c_n_out_real)
+                status = get_reals()
                 if status > 1:
-                    return status, "getFloat64"
+                    return status, getting_real
             if n_out_int:
                 hb[0] = c_get_int
-                status = get_int(inst, vr_out_int, c_n_out_int, out_int, c_n_out_int)
+                status = get_ints()
                 if status > 1:
-                    return status, "getInt32"
-                put(positions, out_int_buf[:n_out_int])
+                    return status, getting_int
+                if single is not None:  # one Integer output: no list, no numpy put
+                    outputs[single] = out_int_buf[0]
+                else:
+                    put(positions, out_int_buf[:n_out_int])
             return 0, ""
 
         def push() -> None:
             if dead[0]:
-                raise SlaveError(name, "setFloat64/setInt32", hb[t_slot], "refused",
+                raise SlaveError(name, setting, hb[t_slot], "refused",
                                  "the instance returned Fatal")  # fmt: skip
             status = push_status()
             if status:  # at the last communication point (the heartbeat's time of this FMU)
-                fail("setFloat64/setInt32", hb[t_slot], _StatusError(status))
+                fail(setting, hb[t_slot], _StatusError(status))
 
-        def raw_step(t: float, h: float) -> float:
-            """fmi3DoStep from t over h, then the outputs: the time reached (t + h, or the
-            lastSuccessfulTime of an early return)."""
-            if dead[0]:
-                raise SlaveError(name, "doStep", t, "refused", "the instance returned Fatal")
-            hb[0] = c_do_step
-            status = do_step(inst, t, h, True, r_event, r_terminate, r_early, r_last)
-            if status > 1:
-                fail("doStep", t, _StatusError(status))
-            if terminate.value:
-                raise SlaveError(name, "doStep", t, "terminateSimulation",
-                                 "the FMU asked to end the simulation", self.log)  # fmt: skip
-            reached = t + h
-            if early.value:
-                if not allow_early:
-                    what = (
-                        f"the FMU returned early at {last_time.value!r} s, which the "
-                        "master did not allow (earlyReturnAllowed = false)"
-                    )
-                    raise SlaveError(name, "doStep", t, "earlyReturn", what, self.log)
-                reached = last_time.value
-            status, call = read_status()
-            if status:
-                fail(call, t, _StatusError(status))
-            hb[t_slot] = reached
-            if not isfinite(sum(values())):  # one test per step; which port only if it fails
-                self._check_finite("fmi3DoStep", t)
-            return reached
+        if fmi3:  # fmi3DoStep's out-arguments, read after every step; the early return
+            p_bool, p_double = ctypes.POINTER(ctypes.c_bool), ctypes.POINTER(ctypes.c_double)
+            do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                                ctypes.c_bool, p_bool, p_bool, p_bool, p_double)  # fmt: skip
+            event, terminate = ctypes.c_bool(), ctypes.c_bool()
+            early, last_time = ctypes.c_bool(), ctypes.c_double()
+            r_event, r_terminate = ctypes.byref(event), ctypes.byref(terminate)
+            r_early, r_last = ctypes.byref(early), ctypes.byref(last_time)
+            self._step_flags = (event, terminate, early, last_time)
 
-        def step_and_read(t: float, h: float) -> None:
-            raw_step(t, h)
+            def raw_step(t: float, h: float) -> float:
+                """fmi3DoStep from t over h, then the outputs: the time reached (t + h, or the
+                lastSuccessfulTime of an early return)."""
+                if dead[0]:
+                    raise SlaveError(name, "doStep", t, "refused", "the instance returned Fatal")
+                hb[0] = c_do_step
+                status = do_step(comp, t, h, True, r_event, r_terminate, r_early, r_last)
+                if status > 1:
+                    fail("doStep", t, _StatusError(status))
+                if terminate.value:
+                    raise SlaveError(name, "doStep", t, "terminateSimulation",
+                                     "the FMU asked to end the simulation", self.log)  # fmt: skip
+                reached = t + h
+                if early.value:
+                    if not allow_early:
+                        what = (
+                            f"the FMU returned early at {last_time.value!r} s, which the "
+                            "master did not allow (earlyReturnAllowed = false)"
+                        )
+                        raise SlaveError(name, "doStep", t, "earlyReturn", what, self.log)
+                    reached = last_time.value
+                status, call = read_status()
+                if status:
+                    fail(call, t, _StatusError(status))
+                hb[t_slot] = reached
+                if not isfinite(sum(values())):  # one test per step; which port only if it fails
+                    self._check_finite("fmi3DoStep", t)
+                return reached
+
+            def step_and_read(t: float, h: float) -> None:
+                raw_step(t, h)
+
+            self._raw_step = stepping = raw_step  # advance calls it directly: one call less
+        else:
+            do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+
+            def step_and_read(t: float, h: float) -> None:
+                if dead[0]:
+                    raise SlaveError(name, "doStep", t, "refused", "the instance returned Fatal")
+                hb[0] = c_do_step
+                status = do_step(comp, t, h, 1)
+                if status > 1:
+                    fail("doStep", t, _StatusError(status))
+                status, call = read_status()
+                if status:
+                    fail(call, t, _StatusError(status))
+                hb[t_slot] = t + h
+                if not isfinite(sum(values())):  # one test per step; which port only if it fails
+                    self._check_finite("fmi2DoStep", t)
+
+            stepping = step_and_read
 
         def push_step_and_read(t: float, h: float) -> None:
             if dead[0]:
                 raise SlaveError(name, "doStep", t, "refused", "the instance returned Fatal")
             status = push_status()
             if status:
-                fail("setFloat64/setInt32", hb[t_slot], _StatusError(status))
-            raw_step(t, h)
+                fail(setting, hb[t_slot], _StatusError(status))
+            stepping(t, h)
 
         self._push_status, self._read_status = push_status, read_status
-        self._raw_step = raw_step
+        # (a Python stack at a crash in the FMU names these: the step and its read)
         self.push, self.step, self.advance = push, step_and_read, push_step_and_read
-        if not allow_early:  # the C helper's doStep allows no early return
-            self._bind_native_exchange(lib, inst)
+        if not allow_early:  # the C helper's doStep allows no early return (FMI 2 has none)
+            self._bind_native_exchange(lib, comp)
+        self._scatter_absent()
 
     def step_to_event(self, t: float, h: float) -> tuple[float, bool]:
         """Push the inputs and step from t over at most h (FMI 3, ``early_return``): (the
@@ -1092,11 +1021,9 @@ class FmuSlave:
             return
         address = lambda fn: ctypes.cast(fn, ctypes.c_void_p).value  # noqa: E731
         fmi3 = self.fmi_version == 3
-        v = "fmi3" if fmi3 else "fmi2"
-        names = ("SetFloat64", "SetInt32", "DoStep", "GetFloat64", "GetInt32") if fmi3 else (
-            "SetReal", "SetInteger", "DoStep", "GetReal", "GetInteger")  # fmt: skip
-        fns = [getattr(lib, v + n) for n in names]
-        codes = [self._code0 + _CALL[v + n] for n in names]
+        fmi_calls = _HOT_CALLS[self.fmi_version]
+        fns = [getattr(lib, c) for c in fmi_calls]
+        codes = [self._code0 + _CALL[c] for c in fmi_calls]
         hb = (ctypes.c_double * len(self._hb)).from_buffer(self._hb)
         positions = np.ascontiguousarray(self._out_int_positions, dtype=np.int64)
         last_ints = np.zeros(len(self._vr_in_int))
@@ -1134,7 +1061,7 @@ class FmuSlave:
 
         def failed(code: int, t: float) -> None:
             if code == nonfinite:
-                self._check_finite(f"{v}DoStep", t)
+                self._check_finite(fmi_calls[2], t)  # fmi2DoStep / fmi3DoStep
             elif code == native.EX_FLAGS:  # FMI 3 only
                 if ctx.flags & 1:
                     raise SlaveError(name, "doStep", t, "terminateSimulation",
