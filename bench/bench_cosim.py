@@ -42,8 +42,9 @@ from pathlib import Path
 from camt.orchestration.cosim import master
 from camt.orchestration.cosim.slaves import FmuSlave
 from camt.orchestration.running.runner import ensure_default_fmus, make_slaves
-from camt.orchestration.scenario.language import REPO, load
+from camt.orchestration.scenario.language import load
 
+REPO = Path(__file__).resolve().parent.parent  # the checkout: its scenarios, its git history
 SCENARIO = REPO / "scenarios" / "paper_fig5_td200.yaml"
 PREFIX_S = 1.5  # simulated seconds while the FMUs are pythonfmu FMUs
 BASELINE_COMMIT = "46c2e2d"  # the last pure-Python components and the former master
@@ -99,12 +100,17 @@ def _stats(samples: list[float]) -> tuple[float, float, float]:
     return statistics.median(samples), min(samples), max(samples)
 
 
+# runs in the baseline tree (cwd, first on PYTHONPATH): 46c2e2d's own layout, before the camt
+# package existed — importing camt here would measure this checkout instead (it did, from the
+# layout change b5d0fe7 until 2026-12-18: the "before" figures equalled the "after" ones)
 _BASELINE_SCRIPT = r"""
 import dataclasses, json, os, sys, time
 from pathlib import Path
-from camt.orchestration.cosim import master
-from camt.orchestration.running.runner import make_slaves
-from camt.orchestration.scenario.language import load
+from orchestration import master
+from orchestration.runner import make_slaves
+from orchestration.scenario import load
+if not Path(master.__file__).resolve().is_relative_to(Path.cwd().resolve()):
+    raise SystemExit(f"the baseline imported {master.__file__}, not the baseline tree's")
 job = json.loads(sys.argv[1])
 s = load(job["scenario"])
 n = job["steps"]
@@ -148,6 +154,16 @@ def _baseline_tree(tmp: Path) -> Path | None:
     with tarfile.open(archive) as t:
         t.extractall(tree, filter="data")
     return tree
+
+
+def _kinematic(scenario):
+    """`scenario` with the plant's kinematic engagement model (PHYSICS.md §3; engagement_model
+    = 0): the physics of BASELINE_COMMIT, which had no force model (§7, the default since
+    2026-12-17 23:58) — a like-for-like span for the before/after of the monolithic backend."""
+    plant = dataclasses.replace(
+        scenario.plant, parameters={**scenario.plant.parameters, "engagement_model": 0.0}
+    )
+    return dataclasses.replace(scenario, plant=plant)
 
 
 def _baseline(tree: Path, steps: int, runs: list, repetitions: int) -> dict[str, list[float]]:
@@ -205,6 +221,8 @@ def run() -> list[tuple[str, float, str]]:
             # the master's Python loop on the same FMUs (no C segment loop)
             samples.setdefault("floor py", []).append(_once(floors[gs], python_loop=True)[0])
             samples.setdefault("cosim py", []).append(_once(couplings[gs], python_loop=True)[0])
+            # the kinematic engagement model (the default until the force model, §7)
+            samples.setdefault("cosim kin", []).append(_once(_kinematic(couplings[gs]))[0])
         own = {c: _once(floors[c], timed=True) for c in couplings}
         own_cosim = {c: _once(couplings[c], timed=True) for c in couplings}
         f = {c: _stats(samples[f"floor {c}"]) for c in couplings}
@@ -232,6 +250,10 @@ def run() -> list[tuple[str, float, str]]:
                      "x real time"))  # fmt: skip
         rows.append((f"C segment loop speed-up, co-simulation ({gs})", co_py[0] / co[gs][0],
                      "x (Python loop / C loop)"))  # fmt: skip
+        co_kin = _stats(samples["cosim kin"])
+        rows.append(row(f"co-simulation, kinematic engagement ({gs}, {span})", co_kin))
+        rows.append((f"real-time factor, co-simulation, kinematic engagement ({gs})",
+                     h_us / co_kin[0], "x real time (goal >= 10)"))  # fmt: skip
         # the former master on the same C floor, in a child process (before/after)
         before: dict[str, list[float]] = {}
         tree = _baseline_tree(tmp)
@@ -279,14 +301,18 @@ def run() -> list[tuple[str, float, str]]:
         mono = _stats([_once(full, backend="monolithic")[0] for _ in range(REPETITIONS)])
         mono_prefix = _stats([_once(mono_scn, backend="monolithic")[0]
                               for _ in range(REPETITIONS)])  # fmt: skip
+        mono_kin = _stats([_once(_kinematic(mono_scn), backend="monolithic")[0]
+                           for _ in range(REPETITIONS)])  # fmt: skip
         rows.append(row(f"monolithic backend ({SCENARIO.stem}, 7 s)", mono))
         rows.append(row(f"monolithic backend (first {PREFIX_S:g} s)", mono_prefix))
+        rows.append(row(f"monolithic backend, kinematic engagement (first {PREFIX_S:g} s)",
+                        mono_kin))  # fmt: skip
         mono_before = before.get("monolithic")
         if mono_before:
             rows.append((f"monolithic of {BASELINE_COMMIT}, pure Python (first {PREFIX_S:g} s)",
                          mono_before[0], "us/step (one run, child process)"))  # fmt: skip
-            rows.append(("monolithic speed-up over pure Python (same span, this run)",
-                         mono_before[0] / mono_prefix[0], "x (goal >= 10)"))  # fmt: skip
+            rows.append(("monolithic speed-up over pure Python (same span and physics, this run)",
+                         mono_before[0] / mono_kin[0], "x (goal >= 10)"))  # fmt: skip
         rows.append((f"monolithic speed-up over {BASELINE_COMMIT}'s recorded 40 us/step",
                      BASELINE_MONOLITHIC_US / mono[0], "x (issue's machine)"))  # fmt: skip
         # Ecos and libcosim: the same FMUs, and the C floor, on a short span (libcosim's
@@ -333,6 +359,8 @@ def run() -> list[tuple[str, float, str]]:
             "floor_pythonfmu": fp[0],
             "monolithic": mono[0],
             "monolithic_prefix": mono_prefix[0],
+            "monolithic_prefix_kinematic": mono_kin[0],
+            "cosim_gauss_seidel_kinematic": co_kin[0],
             **({f"monolithic_{BASELINE_COMMIT}_prefix": mono_before[0]} if mono_before else {}),
             f"camt_jacobi_first_{EXTERNAL_S:g}s": camt_ext[0][0],
             f"camt_jacobi_first_{EXTERNAL_S:g}s_floor_c": camt_ext[1][0],
