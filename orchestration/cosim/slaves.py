@@ -572,9 +572,10 @@ class FmuSlave:
     FMI 3.0 (the modelDescription's fmiVersion): the same interface over fmi3SetFloat64 /
     fmi3SetInt32 / fmi3GetFloat64 / fmi3GetInt32 / fmi3DoStep, start and stop time given to
     fmi3EnterInitializationMode; the port variables must be Float64 (a contract Real) or
-    Int32 (a contract Integer). The per-step calls are ctypes closures: the C exchange helper
-    and the master's C segment loop are for FMI 2 binaries, so a run with an FMI 3 slave
-    steps in the master's Python loop (bit for bit the same algorithm). With
+    Int32 (a contract Integer). Its per-step calls go through the C exchange helper and the
+    master's C segment loop like an FMI 2 slave's (the helper's context says which standard's
+    calls to make), except with early return, which steps in the master's Python loop (bit
+    for bit the same algorithm). With
     ``early_return=True`` the instance is made with earlyReturnAllowed and eventModeUsed, and
     :meth:`step_to_event` / :meth:`event_iteration` give the master the FMU's early returns
     (``events: align``, camt.orchestration.cosim.master).
@@ -1008,8 +1009,8 @@ class FmuSlave:
 
     def _bind_native_exchange(self, lib, comp) -> None:
         """The same per-step sequences as one foreign call each into the C helper
-        (orchestration/cosim/native/fmu_exchange.c), if it is available: it makes the fmi2 calls
-        of the loaded binary with the heartbeat codes, the set-on-change of the Integer
+        (orchestration/cosim/native/fmu_exchange.c), if it is available: it makes the fmi2 (or
+        fmi3) calls of the loaded binary with the heartbeat codes, the set-on-change of the Integer
         inputs, the time of the step and the finiteness test; the errors are raised here,
         by the same paths as the pure-ctypes closures (kept when there is no C compiler)."""
         try:  # (pyproject lists the package orchestration only: a wheel may lack this one)
@@ -1051,8 +1052,9 @@ class FmuSlave:
         c_push, c_step = ex.camt_exchange_push, ex.camt_exchange_step_read
         c_push_step = ex.camt_exchange_push_step_read
         hbv, dead, fail, name = self._hb, self._dead, self._fail, self.name
-        calls = {native.EX_DO_STEP: "doStep", native.EX_GET_REAL: "getReal",
-                 native.EX_GET_INT: "getInteger"}  # fmt: skip
+        setting, getting_real, getting_int = _HOT_NAMES[self.fmi_version]  # as _bind_hot_path's
+        calls = {native.EX_DO_STEP: "doStep", native.EX_GET_REAL: getting_real,
+                 native.EX_GET_INT: getting_int}  # fmt: skip
         nonfinite, pushing = native.EX_NONFINITE, (native.EX_SET_REAL, native.EX_SET_INT)
 
         def push_status() -> int:
@@ -1072,16 +1074,16 @@ class FmuSlave:
                 )
                 raise SlaveError(name, "doStep", t, "earlyReturn", what, self.log)
             elif code in pushing:  # at the last communication point (this FMU's time)
-                fail("setReal/setInteger", hbv[t_slot], _StatusError(ctx.status))
+                fail(setting, hbv[t_slot], _StatusError(ctx.status))
             else:
                 fail(calls[code], t, _StatusError(ctx.status))
 
         def push() -> None:
             if dead[0]:
-                raise SlaveError(name, "setReal/setInteger", hbv[t_slot], "refused",
+                raise SlaveError(name, setting, hbv[t_slot], "refused",
                                  "the instance returned Fatal")  # fmt: skip
             if c_push(ref):
-                fail("setReal/setInteger", hbv[t_slot], _StatusError(ctx.status))
+                fail(setting, hbv[t_slot], _StatusError(ctx.status))
 
         def step_and_read(t: float, h: float) -> None:
             if dead[0]:

@@ -7,8 +7,10 @@ controller written with pythonfmu3 alone (tests/interop/third_party/open_loop_sh
 fits through a port map and shifts the project's plant, FMI 3 and FMI 2, giving the traces of
 the same algorithm written against plain pythonfmu (the FMI 2 third party).
 
-The FMI 2 pair runs in the master's C segment loop, a pair with an FMI 3 FMU in its Python
-loop (camt.orchestration.cosim.slaves.FmuSlave): the comparison also shows those two loops agree.
+Every pair runs in the master's C segment loop, an FMI 3 FMU through the C exchange helper's
+fmi3 calls (camt.orchestration.cosim.slaves.FmuSlave; test_an_fmi3_slave_steps_in_the_c_exchange_
+and_segment_loop), so the comparison shows that helper's two standards agree; with early return
+(events: align) an FMI 3 FMU steps in the master's Python loop instead.
 """
 
 from __future__ import annotations
