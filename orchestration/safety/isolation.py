@@ -313,9 +313,8 @@ def _write_job(job: Path, scenario: Scenario, backend: str, quiet: bool, limits:
 
 # ---------------------------------------------------------------------- warm children
 class WarmChild:
-    """A child process (`python -m camt.orchestration.safety.isolation --serve`) started once, with
-    the
-    co-simulation's modules imported, that runs jobs one after another: the parent writes a
+    """A child process (`python -m camt.orchestration.safety.isolation --serve`) started once,
+    with the co-simulation's modules imported, that runs jobs one after another: the parent writes a
     job folder's path on the child's stdin, the child runs it as a fresh child would and
     writes one byte on its `done` pipe. Its RLIMIT_AS is set once (`memory_mb`)."""
 

@@ -551,9 +551,9 @@ def run_point(
     """One sweep point, start to metrics; never raises for a failure of the point (the row
     says what failed). Runs on a Dask worker, or in-process.
 
-    With the FMUs, the co-simulation runs in a child process (camt.orchestration.safety.isolation; a
-    warm
-    child that runs the worker's points one after another, see ISOLATION): a point whose
+    With the FMUs, the co-simulation runs in a child process (camt.orchestration.safety.
+    isolation; a warm child that runs the worker's points one after another, see ISOLATION):
+    a point whose
     FMU crashes, hangs or blows up its memory is a failed (or timed-out) row, and the worker,
     which never loads an FMU itself, goes on with the next point. The child computes the
     point's metrics too (point_figures), so that only the row's figures cross, not the trace.

@@ -10,17 +10,11 @@ import os
 from pathlib import Path
 
 import pytest
+from _tiny_scenario import TINY_BASE as BASE
 
 from camt.orchestration.scenario.language import load
 from camt.orchestration.studies.sweep import MAX_CHUNK, chunk_size, chunk_sizes, run_point
 
-BASE = """\
-name: tiny
-controller: {parameters: {t_D: 0.05}}
-simulation: {step: 1.0e-4, stop_time: 0.6}
-initial: {gear: 1, vehicle_speed: 10.0}
-driver: {torque_demand: 200.0, shifts: [{at: 0.05, gear: 2}]}
-"""
 METRICS = ("duration", "peak_jerk")
 
 

@@ -11,6 +11,7 @@ import operator
 
 import numpy as np
 import pytest
+from _tiny_scenario import TINY_BASE as BASE  # 1→2 at 0.05 s, 6000 steps
 
 from camt.orchestration.cosim import master, slaves
 from camt.orchestration.running.runner import make_slaves
@@ -25,16 +26,8 @@ from camt.orchestration.studies.sweep import (
     run_sweep,
 )
 
-# 1→2 at 0.05 s with 50 ms stages, 6000 steps; at V_dc = 225 V the plant rejects the
-# controller's voltage mid-run as the back-EMF grows (at 47.7 ms; a failed point: its error
-# must come through unchanged too)
-BASE = """\
-name: tiny
-controller: {parameters: {t_D: 0.05}}
-simulation: {step: 1.0e-4, stop_time: 0.6}
-initial: {gear: 1, vehicle_speed: 10.0}
-driver: {torque_demand: 200.0, shifts: [{at: 0.05, gear: 2}]}
-"""
+# at V_dc = 225 V the plant rejects the controller's voltage mid-run as the back-EMF grows
+# (at 47.7 ms; a failed point: its error must come through unchanged too)
 SWEEP = """\
 name: fast_points
 base: base.yaml

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _tiny_scenario import TINY_BASE as BASE  # 1→2 at 0.05 s, 6000 steps
 from scipy.stats import qmc
 
 from camt.orchestration.cli import main
@@ -28,14 +29,6 @@ from camt.orchestration.studies.sweep import (
 from camt.orchestration.studies.sweep_report import pareto_front, ranks, spearman
 from camt.orchestration.studies.sweep_results import read_results
 
-# a short single-shift scenario: 1→2 at 0.05 s with 50 ms stages, 6000 steps
-BASE = """\
-name: tiny
-controller: {parameters: {t_D: 0.05}}
-simulation: {step: 1.0e-4, stop_time: 0.6}
-initial: {gear: 1, vehicle_speed: 10.0}
-driver: {torque_demand: 200.0, shifts: [{at: 0.05, gear: 2}]}
-"""
 # 4 points: two release durations × two supply voltages; at V_dc = 225 V the plant rejects
 # the controller's voltage mid-run as the back-EMF grows (the controller still limits to
 # 360 V)
